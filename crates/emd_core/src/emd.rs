@@ -967,8 +967,7 @@ impl Solver {
         let mut prev_succ_old = 0;
         let mut prev_pedge_old = edge;
         let mut prev_node = p;
-        for t in 0..=k {
-            let x = stem[t];
+        for &x in &stem[..=k] {
             let (s_old, pe_old) = (at(&self.succ, x), at(&self.pedge, x));
             *at_mut(&mut self.succ, x) = size_s - prev_succ_old;
             *at_mut(&mut self.last, x) = tail;

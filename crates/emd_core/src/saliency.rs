@@ -30,14 +30,24 @@
 //! image gives an all-zero map.
 //!
 //! # Speed
-//! Every pass runs over contiguous row slices so LLVM vectorises it; the hot passes are compiled
-//! three times (portable, AVX2, AVX-512) and picked at run time. Integer arithmetic wherever it is
-//! exact, f32 exactly where OpenCV uses f32 (Rust never fuses or reorders float operations, so
-//! the vectorised result equals the scalar one bit for bit). The clamping of boxes at the image
-//! border is done by padding every integral row with 112 copies of its first/last value, so the
-//! border needs no separate code path. Optional row-band threading (`std::thread::scope`) keeps
-//! results identical: the only sequential dependency (the f32 integral along y) is split by
-//! columns instead.
+//! Every pass runs over contiguous row slices; the hot passes are compiled three times
+//! (portable, AVX2, AVX-512) and picked at run time. The innermost block of step 4 (all six
+//! scales for 16 pixels, see `BlockKernel`) and the row prefix sums of step 3 are written with
+//! explicit AVX2/AVX-512 intrinsics, the rest is vectorised by LLVM. Integer arithmetic wherever
+//! it is exact, f32 exactly where OpenCV uses f32 (Rust never fuses or reorders float
+//! operations, so the vectorised result equals the scalar one bit for bit). Step 5 needs no
+//! division: OpenCV's `trunc(255·f32(v/m))` equals ⌊255·v/m⌋ for every v ≤ m ≤ 1530, computed
+//! as `trunc(v·f32(255/m) + 2⁻¹¹)` (see `scaled`; checked on all 1.2 million cases). The
+//! clamping of boxes at the image border is done by padding every integral row with 112 copies
+//! of its first/last value, so the border needs no separate code path. Optional row-band
+//! threading (`std::thread::scope`) keeps results identical: the only sequential dependency
+//! (the f32 integral along y) is split by columns instead.
+//!
+//! Tried and measured slower (criterion and `examples/vsf_loop.rs`, same machine): a
+//! division-free step 4 (an exact integer reformulation with a reciprocal and a remainder
+//! correction: more instructions than the division it saves, which is not the bottleneck),
+//! streaming stages 1–3 row by row through a 226-row integral ring (3–7 % slower even at
+//! 1280×720), lookup tables, column tiling, and writing the output from the block loop.
 
 use crate::error::{CoreError, Result};
 
@@ -500,7 +510,7 @@ impl RowRing {
 /// prefix sums (stage 2 adds the rows afterwards). Bands recompute the halo rows they need, so
 /// they are independent.
 #[inline(always)]
-fn smooth_band_generic(
+fn smooth_band_generic<K: BlockKernel>(
     image: &ImageView<'_>,
     y0: usize,
     y1: usize,
@@ -546,7 +556,8 @@ fn smooth_band_generic(
         let dst = &mut gray_out[k * w..(k + 1) * w];
         blur_row(ring1.row(slots[0]), ring1.row(slots[1]), ring1.row(slots[2]), &mut tmp, dst);
         // Integer row prefix, exact in f32 (≤ 255·W < 2^24 for any W < 65 794).
-        let total = row_prefix(dst, &mut prefix) as f32;
+        // SAFETY: K's instruction set was checked by the dispatch that instantiated this.
+        let total = unsafe { K::prefix(dst, &mut prefix) } as f32;
         if fused {
             let (done, rest) = integral_rows.split_at_mut((k + 1) * stride);
             let prev = &done[k * stride..];
@@ -628,7 +639,7 @@ fn accumulate_rows_generic(rows: &mut [&mut [f32]]) {
 /// sums stay in vector registers; every block reads four integral rows per scale.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn scales_band_generic(
+fn scales_band_generic<K: BlockKernel>(
     gray: &[u8],
     integral: &[f32],
     h: usize,
@@ -665,7 +676,7 @@ fn scales_band_generic(
         // Per scale: box height and the four integral row slices (bottom/top × right/left),
         // each `wl` long, starting at the padded column of x = 0.
         let mut heights = [0.0f32; 6];
-        let mut rows: [[&[f32]; 4]; 6] = [[&[]; 4]; 6];
+        let mut rows: [[&[f32]; 2]; 6] = [[&[]; 2]; 6];
         for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
             let r1 = (y + 1).saturating_sub(n);
             let r2 = (y + n + 1).min(h);
@@ -676,34 +687,19 @@ fn scales_band_generic(
                     *d = wd * heights[si] - 1.0;
                 }
             }
-            let top = &integral[r1 * stride..(r1 + 1) * stride];
-            let bottom = &integral[r2 * stride..(r2 + 1) * stride];
-            let (lo, hi) = (PAD + 1 - n, PAD + 1 + n);
-            rows[si] = [&bottom[hi..hi + wl], &top[lo..lo + wl], &bottom[lo..lo + wl], &top[hi..hi + wl]];
+            // Whole padded rows (stride = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD).
+            rows[si] = [&integral[r1 * stride..(r1 + 1) * stride], &integral[r2 * stride..(r2 + 1) * stride]];
         }
+        let dens_rows: [&[f32]; 6] = std::array::from_fn(|si| &dens[si][..wl]);
+        let centre: &[f32] = &centre[..wl];
         for b in 0..wl / LANES {
             let x0 = b * LANES;
-            let c: &[f32; LANES] = lanes(&centre, x0);
-            let mut acc_on = [0i32; LANES];
-            let mut acc_off = [0i32; LANES];
-            for si in 0..6 {
-                let [b_hi, t_lo, b_lo, t_hi] = rows[si];
-                // SAFETY: every slice in `rows` and `dens` is exactly `wl` long and
-                // x0 + LANES ≤ wl (x0 = b·LANES with b < wl / LANES). The checked form costs
-                // five compare-and-branch pairs per scale and block in the hottest loop.
-                let blk = unsafe {
-                    (
-                        lanes_unchecked(b_hi, x0),
-                        lanes_unchecked(t_lo, x0),
-                        lanes_unchecked(b_lo, x0),
-                        lanes_unchecked(t_hi, x0),
-                    )
-                };
-                let den = unsafe { lanes_unchecked(&dens[si], x0) };
-                scale_lanes(blk, den, c, &mut acc_on, &mut acc_off);
-            }
-            lanes_mut(&mut row_on, x0).copy_from_slice(&acc_on);
-            lanes_mut(&mut row_off, x0).copy_from_slice(&acc_off);
+            let (on_blk, off_blk) = (lanes_mut(&mut row_on, x0), lanes_mut(&mut row_off, x0));
+            // SAFETY: `dens_rows` and `centre` are exactly `wl` long and x0 + LANES ≤ wl
+            // (x0 = b·LANES with b < wl / LANES); the rows are `stride` = PAD + W + 1 + PAD +
+            // LANES ≥ PAD + 1 + wl + PAD long; K's instruction set was checked by the dispatch
+            // that instantiated this function for it.
+            unsafe { K::block(&rows, &dens_rows, centre, x0, on_blk, off_blk) };
         }
         let (o_on, o_off) = (&mut on[k * w..(k + 1) * w], &mut off[k * w..(k + 1) * w]);
         // Sums of six u8 values: ≤ 1530, exact in u16.
@@ -722,11 +718,6 @@ fn scales_band_generic(
 /// Pixels per block of stage 3 (one AVX-512 register of f32, two AVX2 ones).
 const LANES: usize = 16;
 
-#[inline(always)]
-fn lanes<T>(s: &[T], x0: usize) -> &[T; LANES] {
-    s[x0..x0 + LANES].try_into().expect("block inside the row")
-}
-
 /// `&s[x0..x0 + LANES]` as an array, without the bounds check.
 ///
 /// # Safety
@@ -743,31 +734,260 @@ fn lanes_mut<T>(s: &mut [T], x0: usize) -> &mut [T; LANES] {
     (&mut s[x0..x0 + LANES]).try_into().expect("block inside the row")
 }
 
-/// One scale on one block of pixels (see the module docs, step 4).
-#[inline(always)]
-fn scale_lanes(
-    (b_hi, t_lo, b_lo, t_hi): (&[f32; LANES], &[f32; LANES], &[f32; LANES], &[f32; LANES]),
-    dens: &[f32; LANES],
-    centre: &[f32; LANES],
-    acc_on: &mut [i32; LANES],
-    acc_off: &mut [i32; LANES],
+/// Stage 3's innermost work, compiled per instruction set: the six centre–surround responses
+/// of one block of [`LANES`] pixels (module docs, step 4), summed into on and off.
+///
+/// For every scale: `S = ((b_hi + t_lo) − b_lo) − t_hi` (the four integral corners), the
+/// surround mean `m = (S − c) / den`, `t = trunc(c − m)` with x86's conversion (NaN or
+/// |c − m| ≥ 2³¹ give `i32::MIN`; cannot happen for images below 2³² pixels, where
+/// |c − m| < 2²⁶), then `a = |t| mod 256` (OpenCV's u8 truncation) is added to on if t > 0,
+/// to off if t < 0. The kernels keep on + off and on, and subtract once per block.
+trait BlockKernel {
+    /// `rows[s]` = the top and bottom padded integral rows of scale s (column x at index
+    /// PAD + 1 + x, read at x0 − n … x0 + n + LANES), `dens[s]` its denominators and
+    /// `centre` the centre values (read at `x0..x0 + LANES`).
+    ///
+    /// # Safety
+    /// `dens` and `centre` are at least `x0 + LANES` long, the rows at least
+    /// `PAD + 1 + x0 + PAD + LANES`, and the CPU supports the kernel's instruction set.
+    unsafe fn block(
+        rows: &[[&[f32]; 2]; 6],
+        dens: &[&[f32]; 6],
+        centre: &[f32],
+        x0: usize,
+        on: &mut [i32; LANES],
+        off: &mut [i32; LANES],
+    );
+
+    /// Inclusive prefix sums of `src` into `dst` (same length); returns the total
+    /// ([`row_prefix`] unless a kernel has a faster one).
+    ///
+    /// # Safety
+    /// The CPU supports the kernel's instruction set.
+    #[inline(always)]
+    unsafe fn prefix(src: &[u8], dst: &mut [u32]) -> u32 {
+        row_prefix(src, dst)
+    }
+}
+
+/// Plain Rust, vectorised by LLVM for the baseline target.
+struct PortableKernel;
+
+impl BlockKernel for PortableKernel {
+    #[inline(always)]
+    unsafe fn block(
+        rows: &[[&[f32]; 2]; 6],
+        dens: &[&[f32]; 6],
+        centre: &[f32],
+        x0: usize,
+        on: &mut [i32; LANES],
+        off: &mut [i32; LANES],
+    ) {
+        // SAFETY: the caller guarantees x0 + LANES ≤ every length.
+        let c = unsafe { lanes_unchecked(centre, x0) };
+        let mut acc_on = [0i32; LANES];
+        let mut acc_all = [0i32; LANES];
+        for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
+            let [top, bottom] = rows[si];
+            let (lo, hi) = (PAD + 1 + x0 - n, PAD + 1 + x0 + n);
+            let (b_hi, t_lo, b_lo, t_hi, den) = unsafe {
+                (
+                    lanes_unchecked(bottom, hi),
+                    lanes_unchecked(top, lo),
+                    lanes_unchecked(bottom, lo),
+                    lanes_unchecked(top, hi),
+                    lanes_unchecked(dens[si], x0),
+                )
+            };
+            for i in 0..LANES {
+                let s = ((b_hi[i] + t_lo[i]) - b_lo[i]) - t_hi[i];
+                let d = c[i] - (s - c[i]) / den[i];
+                let t = if d.abs() < 2_147_483_648.0 {
+                    // SAFETY: |d| < 2^31 (so d is not NaN either): representable as i32.
+                    unsafe { d.to_int_unchecked::<i32>() }
+                } else {
+                    i32::MIN
+                };
+                let a = t.unsigned_abs() as i32 & 0xFF;
+                acc_all[i] += a;
+                acc_on[i] += if t > 0 { a } else { 0 };
+            }
+        }
+        for i in 0..LANES {
+            on[i] = acc_on[i];
+            off[i] = acc_all[i] - acc_on[i];
+        }
+    }
+}
+
+/// AVX-512: one 16-lane register per block.
+#[cfg(target_arch = "x86_64")]
+struct Avx512Kernel;
+
+#[cfg(target_arch = "x86_64")]
+impl BlockKernel for Avx512Kernel {
+    #[inline(always)]
+    unsafe fn block(
+        rows: &[[&[f32]; 2]; 6],
+        dens: &[&[f32]; 6],
+        centre: &[f32],
+        x0: usize,
+        on: &mut [i32; LANES],
+        off: &mut [i32; LANES],
+    ) {
+        // SAFETY: forwarded from the caller.
+        unsafe { avx512_block(rows, dens, centre, x0, on, off) }
+    }
+
+    #[inline(always)]
+    unsafe fn prefix(src: &[u8], dst: &mut [u32]) -> u32 {
+        // SAFETY: forwarded from the caller.
+        unsafe { avx512_prefix(src, dst) }
+    }
+}
+
+/// [`row_prefix`] with AVX-512: 16 bytes per step, scanned in a register by four shifted adds
+/// (`valignd`), the running total carried as a broadcast vector, so the only dependency from
+/// block to block is one add and one permute.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+#[inline]
+unsafe fn avx512_prefix(src: &[u8], dst: &mut [u32]) -> u32 {
+    use std::arch::x86_64::*;
+    let n = src.len().min(dst.len());
+    let zero = _mm512_setzero_si512();
+    let last = _mm512_set1_epi32(15);
+    let mut carry = zero;
+    let blocks = n / 16;
+    for b in 0..blocks {
+        // SAFETY: 16·b + 16 ≤ n ≤ both lengths.
+        let bytes = unsafe { _mm_loadu_si128(src.as_ptr().add(16 * b).cast()) };
+        let mut v = _mm512_cvtepu8_epi32(bytes);
+        v = _mm512_add_epi32(v, _mm512_alignr_epi32::<15>(v, zero));
+        v = _mm512_add_epi32(v, _mm512_alignr_epi32::<14>(v, zero));
+        v = _mm512_add_epi32(v, _mm512_alignr_epi32::<12>(v, zero));
+        v = _mm512_add_epi32(v, _mm512_alignr_epi32::<8>(v, zero));
+        v = _mm512_add_epi32(v, carry);
+        unsafe { _mm512_storeu_si512(dst.as_mut_ptr().add(16 * b).cast(), v) };
+        carry = _mm512_permutexvar_epi32(last, v);
+    }
+    let mut total = _mm_cvtsi128_si32(_mm512_castsi512_si128(carry)) as u32;
+    for i in blocks * 16..n {
+        total += src[i] as u32;
+        dst[i] = total;
+    }
+    total
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+#[inline]
+unsafe fn avx512_block(
+    rows: &[[&[f32]; 2]; 6],
+    dens: &[&[f32]; 6],
+    centre: &[f32],
+    x0: usize,
+    on: &mut [i32; LANES],
+    off: &mut [i32; LANES],
 ) {
-    for i in 0..LANES {
-        let s = ((b_hi[i] + t_lo[i]) - b_lo[i]) - t_hi[i];
-        let c = centre[i];
-        let mean = (s - c) / dens[i];
-        // OpenCV stores trunc(c − mean) if positive as on, trunc(mean − c) if positive as off.
-        // c − mean lies in (−256, 256) up to the f32 rounding of S; NaN (0/0) only occurs for a
-        // 1×1 image, which `saliency_vsf_into` answers before getting here. The clamp (which
-        // also maps NaN to a finite value) makes the unchecked conversion sound whatever the
-        // input; `as i32` would be the same but compiles to a scalar, saturating conversion.
-        #[allow(clippy::manual_clamp)] // f32::clamp would keep NaN; max/min map it to a bound
-        let d = (c - mean).max(-1.0e9).min(1.0e9);
-        // SAFETY: `d` is finite and |d| ≤ 1e9 < 2^31, so it is representable as i32.
-        let t: i32 = unsafe { d.to_int_unchecked() };
-        // Truncation to u8 wraps modulo 256, as the x86 conversion OpenCV compiles to does.
-        acc_on[i] += t.max(0) & 0xFF;
-        acc_off[i] += (-t).max(0) & 0xFF;
+    use std::arch::x86_64::*;
+    // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
+    macro_rules! ld {
+        ($s:expr) => {
+            unsafe { _mm512_loadu_ps($s.as_ptr().add(x0)) }
+        };
+    }
+    let c = ld!(centre);
+    let zero = _mm512_setzero_si512();
+    let low_byte = _mm512_set1_epi32(0xFF);
+    let (mut acc_on, mut acc_all) = (zero, zero);
+    // The two row pointers at column x0; the box edges are constant offsets ±n from them.
+    macro_rules! at {
+        ($row:expr, $off:expr) => {
+            unsafe { _mm512_loadu_ps($row.as_ptr().add(PAD + 1 + x0).offset($off)) }
+        };
+    }
+    for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
+        let [top, bottom] = rows[si];
+        let n = n as isize;
+        let s = _mm512_sub_ps(_mm512_sub_ps(_mm512_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
+        let mean = _mm512_div_ps(_mm512_sub_ps(s, c), ld!(dens[si]));
+        let t = _mm512_cvttps_epi32(_mm512_sub_ps(c, mean));
+        let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
+        acc_all = _mm512_add_epi32(acc_all, a);
+        acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
+    }
+    // SAFETY: `on` and `off` are 16 i32 each.
+    unsafe {
+        _mm512_storeu_si512(on.as_mut_ptr().cast(), acc_on);
+        _mm512_storeu_si512(off.as_mut_ptr().cast(), _mm512_sub_epi32(acc_all, acc_on));
+    }
+}
+
+/// AVX2: two 8-lane registers per block.
+#[cfg(target_arch = "x86_64")]
+struct Avx2Kernel;
+
+#[cfg(target_arch = "x86_64")]
+impl BlockKernel for Avx2Kernel {
+    #[inline(always)]
+    unsafe fn block(
+        rows: &[[&[f32]; 2]; 6],
+        dens: &[&[f32]; 6],
+        centre: &[f32],
+        x0: usize,
+        on: &mut [i32; LANES],
+        off: &mut [i32; LANES],
+    ) {
+        // SAFETY: forwarded from the caller.
+        unsafe { avx2_block(rows, dens, centre, x0, on, off) }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn avx2_block(
+    rows: &[[&[f32]; 2]; 6],
+    dens: &[&[f32]; 6],
+    centre: &[f32],
+    x0: usize,
+    on: &mut [i32; LANES],
+    off: &mut [i32; LANES],
+) {
+    use std::arch::x86_64::*;
+    for half in 0..2 {
+        let xo = x0 + 8 * half;
+        // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
+        macro_rules! ld {
+            ($s:expr) => {
+                unsafe { _mm256_loadu_ps($s.as_ptr().add(xo)) }
+            };
+        }
+        let c = ld!(centre);
+        let zero = _mm256_setzero_si256();
+        let low_byte = _mm256_set1_epi32(0xFF);
+        let (mut acc_on, mut acc_all) = (zero, zero);
+        macro_rules! at {
+            ($row:expr, $off:expr) => {
+                unsafe { _mm256_loadu_ps($row.as_ptr().add(PAD + 1 + xo).offset($off)) }
+            };
+        }
+        for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
+            let [top, bottom] = rows[si];
+            let n = n as isize;
+            let s = _mm256_sub_ps(_mm256_sub_ps(_mm256_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
+            let mean = _mm256_div_ps(_mm256_sub_ps(s, c), ld!(dens[si]));
+            let t = _mm256_cvttps_epi32(_mm256_sub_ps(c, mean));
+            let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
+            acc_all = _mm256_add_epi32(acc_all, a);
+            acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
+        }
+        // SAFETY: `on` and `off` are 16 i32 each and 8·half + 8 ≤ 16.
+        unsafe {
+            _mm256_storeu_si256(on.as_mut_ptr().add(8 * half).cast(), acc_on);
+            _mm256_storeu_si256(off.as_mut_ptr().add(8 * half).cast(), _mm256_sub_epi32(acc_all, acc_on));
+        }
     }
 }
 
@@ -809,30 +1029,47 @@ impl FinalLuts {
             out.fill(0.0);
             return;
         }
-        // A channel without response normalises to 0 everywhere (OpenCV: 0/0 → 0 on x86).
-        let (m_on, m_off) = (self.max_on.max(1) as f32, self.max_off.max(1) as f32);
-        let (k_on, k_off) = (if self.max_on == 0 { 0.0 } else { 255.0f64 }, if self.max_off == 0 { 0.0 } else { 255.0f64 });
+        let (k_on, k_off) = (channel_scale(self.max_on), channel_scale(self.max_off));
         if self.mx == 255 {
             for i in 0..n {
-                let s = scaled(k_on, on[i], m_on) + scaled(k_off, off[i], m_off);
+                let s = scaled(k_on, on[i]) + scaled(k_off, off[i]);
                 out[i] = to_output((s & 0xFF) as u8);
             }
         } else {
             for i in 0..n {
-                let s = scaled(k_on, on[i], m_on) + scaled(k_off, off[i], m_off);
+                let s = scaled(k_on, on[i]) + scaled(k_off, off[i]);
                 out[i] = self.out[(s & 511) as usize];
             }
         }
     }
 }
 
-/// Step 5 in a vectorisable form: `trunc(k · f64(f32(v) / m))`, k ∈ {0, 255}, v ≤ m.
+/// The factor [`scaled`] uses for a channel whose image maximum is `max` (≤ 1530): f32(255/max),
+/// or 0 for a channel without response (OpenCV divides 0 by 0 there, 0 on x86).
+fn channel_scale(max: u16) -> f32 {
+    if max == 0 {
+        0.0
+    } else {
+        255.0 / max as f32
+    }
+}
+
+/// Added before truncating in [`scaled`]: larger than its rounding error (3.8e-5), smaller than
+/// 1/1530 minus it (6.1e-4).
+const SCALED_BIAS: f32 = 1.0 / 2048.0;
+
+/// Step 5, `trunc(255 · f64(f32(v) / f32(m)))` for v ≤ m ≤ 1530, without a division:
+/// `trunc(v · k + 2⁻¹¹)` with `k = channel_scale(m)`.
+///
+/// OpenCV's value is ⌊255·v/m⌋: when 255·v/m is not an integer it is at least 1/m ≥ 6.5e-4
+/// away from one and the f32 quotient moves it by at most 255·2⁻²⁴ ≈ 1.5e-5; when it is an
+/// integer j, v/m = j/255 and f32(j/255)·255 ≥ j for every j in 0..=255 (checked by
+/// `scaled_equals_opencvs_normalisation`, on every v ≤ m ≤ 1530). Here `v · k` is within
+/// 255·2⁻²³ ≈ 3.0e-5 of 255·v/m, the bias and its rounding keep the sum within [⌊·⌋, ⌊·⌋ + 1).
 #[inline(always)]
-fn scaled(k: f64, v: u16, m: f32) -> i32 {
-    // v ≤ m (m is the image maximum of these values), so the product lies in [0, 255] and the
-    // clamp never changes it; it only makes the unchecked conversion sound by construction.
-    let x = (k * (v as f32 / m) as f64).clamp(0.0, 255.0);
-    // SAFETY: x is finite and in [0, 255].
+fn scaled(k: f32, v: u16) -> i32 {
+    let x = v as f32 * k + SCALED_BIAS;
+    // SAFETY: v ≤ 1530 and k ≤ 255, so x is finite and in [0, 4e5], representable as i32.
     unsafe { x.to_int_unchecked::<i32>() }
 }
 
@@ -865,7 +1102,7 @@ mod dispatch {
     use super::*;
 
     macro_rules! isa_module {
-        ($name:ident, $features:literal) => {
+        ($name:ident, $features:literal, $kernel:ty) => {
             #[cfg(target_arch = "x86_64")]
             pub(super) mod $name {
                 use super::super::*;
@@ -879,7 +1116,7 @@ mod dispatch {
                     i: &mut [f32],
                     fused: bool,
                 ) {
-                    smooth_band_generic(image, y0, y1, g, i, fused)
+                    smooth_band_generic::<$kernel>(image, y0, y1, g, i, fused)
                 }
 
                 #[target_feature(enable = $features)]
@@ -899,7 +1136,7 @@ mod dispatch {
                     on: &mut [u16],
                     off: &mut [u16],
                 ) -> (u16, u16) {
-                    scales_band_generic(gray, integral, h, w, y0, y1, on, off)
+                    scales_band_generic::<$kernel>(gray, integral, h, w, y0, y1, on, off)
                 }
 
                 #[target_feature(enable = $features)]
@@ -909,8 +1146,8 @@ mod dispatch {
             }
         };
     }
-    isa_module!(avx2, "avx2");
-    isa_module!(avx512, "avx2,avx512f,avx512bw,avx512vl,avx512dq");
+    isa_module!(avx2, "avx2", Avx2Kernel);
+    isa_module!(avx512, "avx2,avx512f,avx512bw,avx512vl,avx512dq", Avx512Kernel);
 
     pub(super) fn smooth_band(
         isa: Isa,
@@ -927,7 +1164,7 @@ mod dispatch {
             Isa::Avx512 => unsafe { avx512::smooth_band(image, y0, y1, g, i, fused) },
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => unsafe { avx2::smooth_band(image, y0, y1, g, i, fused) },
-            _ => smooth_band_generic(image, y0, y1, g, i, fused),
+            _ => smooth_band_generic::<PortableKernel>(image, y0, y1, g, i, fused),
         }
     }
 
@@ -971,7 +1208,7 @@ mod dispatch {
             Isa::Avx512 => unsafe { avx512::scales_band(gray, integral, h, w, y0, y1, on, off) },
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 => unsafe { avx2::scales_band(gray, integral, h, w, y0, y1, on, off) },
-            _ => scales_band_generic(gray, integral, h, w, y0, y1, on, off),
+            _ => scales_band_generic::<PortableKernel>(gray, integral, h, w, y0, y1, on, off),
         }
     }
 }
@@ -1085,6 +1322,17 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn scaled_equals_opencvs_normalisation() {
+        for m in 1..=1530u16 {
+            let k = channel_scale(m);
+            for v in 0..=m {
+                assert_eq!(scaled(k, v), normalise_channel(v, m) as i32, "v={v} m={m}");
+            }
+        }
+        assert_eq!(scaled(channel_scale(0), 0), 0);
     }
 
     #[test]

@@ -88,7 +88,7 @@ impl Xoshiro256StarStar {
 /// Raster indices of the `l` most salient pixels, most salient first (ties: lower index first).
 ///
 /// A map quantised to 256 levels (every value `f32(L) · f32(1/255)`, as the VSF saliency is) takes
-/// the histogram path of [`top_l_quantised`], O(H·W + l) with no comparison sort; any other map
+/// the histogram path of `top_l_quantised`, O(H·W + l) with no comparison sort; any other map
 /// takes the general path [`top_l_indices_by_sort`]. Both give the same indices.
 pub fn top_l_indices(saliency: &[f32], l: usize) -> Result<Vec<u32>> {
     check_size(saliency)?;
@@ -185,6 +185,7 @@ fn quantised_levels(saliency: &[f32]) -> Option<(Vec<u8>, [u32; 256])> {
         for (&v, o) in c.iter().zip(o.iter_mut()) {
             // NaN → 0 (`max` returns the other operand), negatives → 0, large values → 255:
             // all of them fail the equality test below; −0.0 passes as level 0, rightly.
+            #[allow(clippy::manual_clamp)] // f32::clamp would keep NaN; max/min map it to 0
             let x = (v * 255.0 + 0.5).max(0.0).min(255.0);
             // SAFETY: x is finite and in [0, 255].
             let q = unsafe { x.to_int_unchecked::<i32>() };
@@ -439,7 +440,7 @@ mod tests {
                 // Sparse salient pixels over a zero background (the usual shape of a VSF map),
                 // with −0.0 among the zeros (equal to +0.0 in the general order).
                 for (i, v) in s.iter_mut().enumerate() {
-                    if rng.next_u64() % 10 != 0 {
+                    if !rng.next_u64().is_multiple_of(10) {
                         *v = if i % 3 == 0 { -0.0 } else { 0.0 };
                     }
                 }
