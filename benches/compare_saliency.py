@@ -1,11 +1,21 @@
 """VSF saliency: ``gazeintent.saliency_vsf`` against ``cv2.saliency.StaticSaliencyFineGrained``.
 
 One process, the same inputs (``skimage.data.coffee()`` resized to 64², 256², 640×480 and
-1280×720, BGR), calls interleaved (OpenCV, ours on 1 thread, ours on 2 threads, OpenCV, …) so that
-both see the same machine load; median and min of the repeats, as ns/pixel and as the ratios
-OpenCV / ours of the medians and of the minima (the latter is steadier on a loaded machine). ``cv2.setNumThreads(1)`` during the run: OpenCV's saliency loop is scalar and
-single-threaded anyway, the setting keeps its cvtColor/GaussianBlur/integral from using a second
-core, so the 1-thread comparison is fair. Every output is also checked for 0 differing pixels.
+1280×720, BGR). Each repeat runs the implementations in turn, each in a short batch of
+back-to-back calls (OpenCV 2 calls, ours 10 calls on 1 thread, then 10 on 2 threads), so all of
+them see the same machine load. Two figures per implementation:
+
+* **steady state** (the headline, as timeit or criterion measure it): every call of a batch but
+  its first; median and min as ns/pixel and as the ratios OpenCV / ours of the medians and of
+  the minima (the latter is steadier on a loaded machine);
+* **first call** of each batch, i.e. right after the other implementation ran: its caches (and
+  those the hypervisor's other tenants share) are cold, which costs ours about 0.3–0.5 ms and
+  OpenCV, at 40+ ms a call, nothing measurable. A pipeline that calls the saliency once per
+  frame between other work sees something between the two.
+
+``cv2.setNumThreads(1)`` during the run: OpenCV's saliency loop is scalar and single-threaded
+anyway, the setting keeps its cvtColor/GaussianBlur/integral from using a second core, so the
+1-thread comparison is fair. Every output is also checked for 0 differing pixels.
 
 Usage::
 
@@ -70,14 +80,21 @@ def run(quick: bool = False) -> list[dict]:
             )
             for fn in impls.values():  # warm-up (workspace allocation, page faults)
                 fn()
-            times: dict[str, list[float]] = {name: [] for name in impls}
+            batch = {name: (2 if name.startswith("cv2") else 10) for name in impls}
+            steady: dict[str, list[float]] = {name: [] for name in impls}
+            first: dict[str, list[float]] = {name: [] for name in impls}
             for _ in range(repeats):
                 for name, fn in impls.items():
-                    times[name].append(_time(fn))
-            peer_median = statistics.median(times["cv2.saliency (1 thread)"])
-            peer_min = min(times["cv2.saliency (1 thread)"])
-            for name, ts in times.items():
+                    ts = [_time(fn) for _ in range(batch[name])]
+                    first[name].append(ts[0])
+                    # OpenCV's batch is 2 calls of 40+ ms: its first call is not measurably
+                    # colder, and both count.
+                    steady[name].extend(ts if name.startswith("cv2") else ts[1:])
+            peer_name = "cv2.saliency (1 thread)"
+            peer_median, peer_min = statistics.median(steady[peer_name]), min(steady[peer_name])
+            for name, ts in steady.items():
                 med = statistics.median(ts)
+                first_med = statistics.median(first[name])
                 rows.append(
                     {
                         "benchmark": "saliency_vsf",
@@ -89,6 +106,8 @@ def run(quick: bool = False) -> list[dict]:
                         "speedup_vs_cv2": peer_median / med,
                         # Ratio of the minima: less sensitive to load spikes on a shared machine.
                         "speedup_vs_cv2_min": peer_min / min(ts),
+                        "first_call_ms": first_med * 1e3,
+                        "speedup_vs_cv2_first_call": peer_median / first_med,
                         "identical_to_cv2": identical,
                         "repeats": repeats,
                     }
@@ -101,12 +120,16 @@ def run(quick: bool = False) -> list[dict]:
 
 def print_table(rows: list[dict]) -> None:
     """A Markdown table of the rows."""
-    print("| size | implementation | median ms | min ms | ns/pixel (median) | cv2 / this (medians) | cv2 / this (minima) | identical |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        "| size | implementation | median ms | min ms | ns/pixel (median) | cv2 / this (medians) "
+        "| cv2 / this (minima) | first call ms | cv2 / first call | identical |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['size']} | {r['impl']} | {r['median_ms']:.3f} | {r['min_ms']:.3f} | "
-            f"{r['ns_per_px']:.2f} | {r['speedup_vs_cv2']:.1f}× | {r['speedup_vs_cv2_min']:.1f}× | {r['identical_to_cv2']} |"
+            f"{r['ns_per_px']:.2f} | {r['speedup_vs_cv2']:.1f}× | {r['speedup_vs_cv2_min']:.1f}× | "
+            f"{r['first_call_ms']:.3f} | {r['speedup_vs_cv2_first_call']:.1f}× | {r['identical_to_cv2']} |"
         )
 
 
