@@ -673,8 +673,8 @@ fn scales_band_generic<K: BlockKernel>(
         for (c, &g) in centre.iter_mut().zip(&gray[y * w..(y + 1) * w]) {
             *c = g as f32;
         }
-        // Per scale: box height and the four integral row slices (bottom/top × right/left),
-        // each `wl` long, starting at the padded column of x = 0.
+        // Per scale: box height, denominators, and the top and bottom integral rows (whole
+        // padded rows; the kernels read the box corners at columns x ± n).
         let mut heights = [0.0f32; 6];
         let mut rows: [[&[f32]; 2]; 6] = [[&[]; 2]; 6];
         for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
