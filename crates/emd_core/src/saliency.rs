@@ -826,7 +826,8 @@ struct Avx512Kernel;
 
 #[cfg(target_arch = "x86_64")]
 impl BlockKernel for Avx512Kernel {
-    #[inline(always)]
+    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+    #[inline]
     unsafe fn block(
         rows: &[[&[f32]; 2]; 6],
         dens: &[&[f32]; 6],
@@ -835,92 +836,70 @@ impl BlockKernel for Avx512Kernel {
         on: &mut [i32; LANES],
         off: &mut [i32; LANES],
     ) {
-        // SAFETY: forwarded from the caller.
-        unsafe { avx512_block(rows, dens, centre, x0, on, off) }
+        use std::arch::x86_64::*;
+        // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
+        macro_rules! ld {
+            ($s:expr) => {
+                unsafe { _mm512_loadu_ps($s.as_ptr().add(x0)) }
+            };
+        }
+        let c = ld!(centre);
+        let zero = _mm512_setzero_si512();
+        let low_byte = _mm512_set1_epi32(0xFF);
+        let (mut acc_on, mut acc_all) = (zero, zero);
+        // The two row pointers at column x0; the box edges are constant offsets ±n from them.
+        macro_rules! at {
+            ($row:expr, $off:expr) => {
+                unsafe { _mm512_loadu_ps($row.as_ptr().add(PAD + 1 + x0).offset($off)) }
+            };
+        }
+        for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
+            let [top, bottom] = rows[si];
+            let n = n as isize;
+            let s = _mm512_sub_ps(_mm512_sub_ps(_mm512_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
+            let mean = _mm512_div_ps(_mm512_sub_ps(s, c), ld!(dens[si]));
+            let t = _mm512_cvttps_epi32(_mm512_sub_ps(c, mean));
+            let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
+            acc_all = _mm512_add_epi32(acc_all, a);
+            acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
+        }
+        // SAFETY: `on` and `off` are 16 i32 each.
+        unsafe {
+            _mm512_storeu_si512(on.as_mut_ptr().cast(), acc_on);
+            _mm512_storeu_si512(off.as_mut_ptr().cast(), _mm512_sub_epi32(acc_all, acc_on));
+        }
     }
 
-    #[inline(always)]
+    /// [`row_prefix`] with AVX-512: 16 bytes per step, scanned in a register by four shifted adds
+    /// (`valignd`), the running total carried as a broadcast vector, so the only dependency from
+    /// block to block is one add and one permute.
+    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+    #[inline]
     unsafe fn prefix(src: &[u8], dst: &mut [u32]) -> u32 {
-        // SAFETY: forwarded from the caller.
-        unsafe { avx512_prefix(src, dst) }
-    }
-}
-
-/// [`row_prefix`] with AVX-512: 16 bytes per step, scanned in a register by four shifted adds
-/// (`valignd`), the running total carried as a broadcast vector, so the only dependency from
-/// block to block is one add and one permute.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
-#[inline]
-unsafe fn avx512_prefix(src: &[u8], dst: &mut [u32]) -> u32 {
-    use std::arch::x86_64::*;
-    let n = src.len().min(dst.len());
-    let zero = _mm512_setzero_si512();
-    let last = _mm512_set1_epi32(15);
-    let mut carry = zero;
-    let blocks = n / 16;
-    for b in 0..blocks {
-        // SAFETY: 16·b + 16 ≤ n ≤ both lengths.
-        let bytes = unsafe { _mm_loadu_si128(src.as_ptr().add(16 * b).cast()) };
-        let mut v = _mm512_cvtepu8_epi32(bytes);
-        v = _mm512_add_epi32(v, _mm512_alignr_epi32::<15>(v, zero));
-        v = _mm512_add_epi32(v, _mm512_alignr_epi32::<14>(v, zero));
-        v = _mm512_add_epi32(v, _mm512_alignr_epi32::<12>(v, zero));
-        v = _mm512_add_epi32(v, _mm512_alignr_epi32::<8>(v, zero));
-        v = _mm512_add_epi32(v, carry);
-        unsafe { _mm512_storeu_si512(dst.as_mut_ptr().add(16 * b).cast(), v) };
-        carry = _mm512_permutexvar_epi32(last, v);
-    }
-    let mut total = _mm_cvtsi128_si32(_mm512_castsi512_si128(carry)) as u32;
-    for i in blocks * 16..n {
-        total += src[i] as u32;
-        dst[i] = total;
-    }
-    total
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
-#[inline]
-unsafe fn avx512_block(
-    rows: &[[&[f32]; 2]; 6],
-    dens: &[&[f32]; 6],
-    centre: &[f32],
-    x0: usize,
-    on: &mut [i32; LANES],
-    off: &mut [i32; LANES],
-) {
-    use std::arch::x86_64::*;
-    // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
-    macro_rules! ld {
-        ($s:expr) => {
-            unsafe { _mm512_loadu_ps($s.as_ptr().add(x0)) }
-        };
-    }
-    let c = ld!(centre);
-    let zero = _mm512_setzero_si512();
-    let low_byte = _mm512_set1_epi32(0xFF);
-    let (mut acc_on, mut acc_all) = (zero, zero);
-    // The two row pointers at column x0; the box edges are constant offsets ±n from them.
-    macro_rules! at {
-        ($row:expr, $off:expr) => {
-            unsafe { _mm512_loadu_ps($row.as_ptr().add(PAD + 1 + x0).offset($off)) }
-        };
-    }
-    for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-        let [top, bottom] = rows[si];
-        let n = n as isize;
-        let s = _mm512_sub_ps(_mm512_sub_ps(_mm512_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
-        let mean = _mm512_div_ps(_mm512_sub_ps(s, c), ld!(dens[si]));
-        let t = _mm512_cvttps_epi32(_mm512_sub_ps(c, mean));
-        let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
-        acc_all = _mm512_add_epi32(acc_all, a);
-        acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
-    }
-    // SAFETY: `on` and `off` are 16 i32 each.
-    unsafe {
-        _mm512_storeu_si512(on.as_mut_ptr().cast(), acc_on);
-        _mm512_storeu_si512(off.as_mut_ptr().cast(), _mm512_sub_epi32(acc_all, acc_on));
+        use std::arch::x86_64::*;
+        let n = src.len().min(dst.len());
+        let zero = _mm512_setzero_si512();
+        let last = _mm512_set1_epi32(15);
+        let mut carry = zero;
+        let blocks = n / 16;
+        for b in 0..blocks {
+            // SAFETY: 16·b + 16 ≤ n ≤ both lengths.
+            let bytes = unsafe { _mm_loadu_si128(src.as_ptr().add(16 * b).cast()) };
+            let mut v = _mm512_cvtepu8_epi32(bytes);
+            v = _mm512_add_epi32(v, _mm512_alignr_epi32::<15>(v, zero));
+            v = _mm512_add_epi32(v, _mm512_alignr_epi32::<14>(v, zero));
+            v = _mm512_add_epi32(v, _mm512_alignr_epi32::<12>(v, zero));
+            v = _mm512_add_epi32(v, _mm512_alignr_epi32::<8>(v, zero));
+            v = _mm512_add_epi32(v, carry);
+            unsafe { _mm512_storeu_si512(dst.as_mut_ptr().add(16 * b).cast(), v) };
+            carry = _mm512_permutexvar_epi32(last, v);
+        }
+        let mut total = _mm_cvtsi128_si32(_mm512_castsi512_si128(carry)) as u32;
+        for i in blocks * 16..n {
+            total += src[i] as u32;
+            dst[i] = total;
+        }
+        total
     }
 }
 
@@ -930,7 +909,8 @@ struct Avx2Kernel;
 
 #[cfg(target_arch = "x86_64")]
 impl BlockKernel for Avx2Kernel {
-    #[inline(always)]
+    #[target_feature(enable = "avx2")]
+    #[inline]
     unsafe fn block(
         rows: &[[&[f32]; 2]; 6],
         dens: &[&[f32]; 6],
@@ -939,54 +919,39 @@ impl BlockKernel for Avx2Kernel {
         on: &mut [i32; LANES],
         off: &mut [i32; LANES],
     ) {
-        // SAFETY: forwarded from the caller.
-        unsafe { avx2_block(rows, dens, centre, x0, on, off) }
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn avx2_block(
-    rows: &[[&[f32]; 2]; 6],
-    dens: &[&[f32]; 6],
-    centre: &[f32],
-    x0: usize,
-    on: &mut [i32; LANES],
-    off: &mut [i32; LANES],
-) {
-    use std::arch::x86_64::*;
-    for half in 0..2 {
-        let xo = x0 + 8 * half;
-        // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
-        macro_rules! ld {
-            ($s:expr) => {
-                unsafe { _mm256_loadu_ps($s.as_ptr().add(xo)) }
-            };
-        }
-        let c = ld!(centre);
-        let zero = _mm256_setzero_si256();
-        let low_byte = _mm256_set1_epi32(0xFF);
-        let (mut acc_on, mut acc_all) = (zero, zero);
-        macro_rules! at {
-            ($row:expr, $off:expr) => {
-                unsafe { _mm256_loadu_ps($row.as_ptr().add(PAD + 1 + xo).offset($off)) }
-            };
-        }
-        for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-            let [top, bottom] = rows[si];
-            let n = n as isize;
-            let s = _mm256_sub_ps(_mm256_sub_ps(_mm256_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
-            let mean = _mm256_div_ps(_mm256_sub_ps(s, c), ld!(dens[si]));
-            let t = _mm256_cvttps_epi32(_mm256_sub_ps(c, mean));
-            let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
-            acc_all = _mm256_add_epi32(acc_all, a);
-            acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
-        }
-        // SAFETY: `on` and `off` are 16 i32 each and 8·half + 8 ≤ 16.
-        unsafe {
-            _mm256_storeu_si256(on.as_mut_ptr().add(8 * half).cast(), acc_on);
-            _mm256_storeu_si256(off.as_mut_ptr().add(8 * half).cast(), _mm256_sub_epi32(acc_all, acc_on));
+        use std::arch::x86_64::*;
+        for half in 0..2 {
+            let xo = x0 + 8 * half;
+            // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
+            macro_rules! ld {
+                ($s:expr) => {
+                    unsafe { _mm256_loadu_ps($s.as_ptr().add(xo)) }
+                };
+            }
+            let c = ld!(centre);
+            let zero = _mm256_setzero_si256();
+            let low_byte = _mm256_set1_epi32(0xFF);
+            let (mut acc_on, mut acc_all) = (zero, zero);
+            macro_rules! at {
+                ($row:expr, $off:expr) => {
+                    unsafe { _mm256_loadu_ps($row.as_ptr().add(PAD + 1 + xo).offset($off)) }
+                };
+            }
+            for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
+                let [top, bottom] = rows[si];
+                let n = n as isize;
+                let s = _mm256_sub_ps(_mm256_sub_ps(_mm256_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
+                let mean = _mm256_div_ps(_mm256_sub_ps(s, c), ld!(dens[si]));
+                let t = _mm256_cvttps_epi32(_mm256_sub_ps(c, mean));
+                let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
+                acc_all = _mm256_add_epi32(acc_all, a);
+                acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
+            }
+            // SAFETY: `on` and `off` are 16 i32 each and 8·half + 8 ≤ 16.
+            unsafe {
+                _mm256_storeu_si256(on.as_mut_ptr().add(8 * half).cast(), acc_on);
+                _mm256_storeu_si256(off.as_mut_ptr().add(8 * half).cast(), _mm256_sub_epi32(acc_all, acc_on));
+            }
         }
     }
 }
