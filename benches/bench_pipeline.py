@@ -69,7 +69,7 @@ def run(quick: bool = False) -> list[dict]:
     rows = []
     from gazeintent.intent import DEFAULTS
 
-    l, k, bw, th = int(DEFAULTS["l"]), int(DEFAULTS["k"]), float(DEFAULTS["bin_width"]), float(DEFAULTS["threshold"])
+    l, k, bw, th = DEFAULTS.l, DEFAULTS.k, DEFAULTS.bin_width, DEFAULTS.threshold
     for name, make in (("gazeintent", lambda: GazeEMD()),
                        ("peer (cv2.saliency + cv2.EMD)", lambda: PeerPipeline(l=l, k=k, bin_width=bw, threshold=th))):
         clf = make()

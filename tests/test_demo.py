@@ -9,8 +9,7 @@ import pytest
 
 import gazeintent
 import _reference_kernels as ref
-from gazeintent.demo import add_arguments, dedupe, main
-from gazeintent.types import Detection
+from gazeintent.demo import add_arguments, main
 
 
 @pytest.fixture(autouse=True)
@@ -39,7 +38,20 @@ def test_demo_ground_truth_boxes(tmp_path, capsys):
     # Every confirmed selection reached the robot executor (dry run, nothing sent).
     assert len(s["picks"]) == len(s["selected"])
     assert all(p["status"] != "error" for p in s["picks"])
+    _assert_intended_labels(s)
     assert "intended" in capsys.readouterr().out
+
+
+def _assert_intended_labels(s: dict) -> None:
+    """What the user and the robot receive names the object the participant intended: the
+    selection's label, the pick request's label and the label in the selection message the robot
+    link published all equal the intended object's label (the simulator's truth)."""
+    assert s["selected"], "no selection to check"
+    for row, pick in zip(s["selected"], s["picks"]):
+        assert row["intended_label"] is not None, row
+        assert row["label"] == row["intended_label"], row
+        assert pick["label"] == row["intended_label"], (row, pick)
+        assert row["robot_received_label"] == row["intended_label"], row
 
 
 def test_demo_with_detector_or_says_why_not(tmp_path):
@@ -49,12 +61,7 @@ def test_demo_with_detector_or_says_why_not(tmp_path):
     else:
         assert "YOLOv3-tiny" in s["boxes"]
         assert "cup" not in s["objects_not_detected"]
+        # With the detector, track ids are the tracker's, not the scene's object ids: this is
+        # where a second numbering used to give the cat's selection the label "person".
+        _assert_intended_labels(s)
     assert (tmp_path / "scene.png").exists()
-
-
-def test_dedupe_keeps_the_best_of_nested_boxes():
-    a = Detection(0, 0, 100, 100, "cup", 0.9)
-    b = Detection(10, 10, 90, 90, "cup", 0.8)  # inside a: duplicate
-    c = Detection(10, 10, 90, 90, "cat", 0.7)  # other class: kept
-    d = Detection(200, 0, 300, 100, "cup", 0.5)
-    assert dedupe([b, a, c, d]) == [a, c, d]

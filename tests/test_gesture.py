@@ -104,11 +104,22 @@ def test_no_object_attended_gives_no_selection() -> None:
 
 
 def test_object_changing_during_closure_pre_closure_object_wins() -> None:
-    g = GestureConfirmer(labels={5: "mug"})
-    decisions(g, 0.0, 1.0, 5)  # cup before the closure
+    g = GestureConfirmer()
+    decisions(g, 0.0, 1.0, 5, "mug")  # the mug before the closure
     decisions(g, 1.0, 1.8, 9, "bottle")  # garbage "decisions" while the eyes are closed
     sel = run_confidence(g, [(1.0, 0.9), (0.5, 0.1), (0.3, 0.9)])
     assert [(s.track_id, s.label) for s in sel] == [(5, "mug")]
+
+
+def test_selection_label_is_the_attended_objects_label_and_cannot_be_overridden() -> None:
+    # The label of a selection is the one the decisions carried for that track (the tracker's
+    # voted label): a table of labels in another numbering cannot be passed any more.
+    with pytest.raises(TypeError):
+        GestureConfirmer(labels={5: "mug"})  # type: ignore[call-arg]
+    g = GestureConfirmer()
+    decisions(g, 0.0, 1.0, 5, "cup")
+    sel = run_confidence(g, [(1.0, 0.9), (0.5, 0.1), (0.3, 0.9)])
+    assert [(s.track_id, s.label) for s in sel] == [(5, "cup")]
 
 
 def test_mixed_window_majority_and_confidence() -> None:

@@ -51,7 +51,7 @@ def test_frame_timestamp_index_ids_and_vanishing_objects() -> None:
     frame = Frame(timestamp=5.0, index=0, image=np.zeros((2, 2, 3), np.uint8))
     boxes = [Detection(0, 0, 10, 10, "a"), Detection(20, 0, 30, 10, "b")]  # no track ids → 0, 1
     d = h.update(frame, boxes, [g(4.9, 25, 5), g(4.95, 25, 5)])
-    assert d.timestamp == 5.0 and d.target == 1 and d.label == "b"
+    assert d.timestamp == 4.95 and d.target == 1 and d.label == "b"  # the newest sample's time
     d = h.update(None, boxes[:1], [g(5.0, 5, 5)])  # "b" left the scene
     assert 1 not in h.runs and d.target is None
 

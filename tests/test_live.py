@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 
 from gazeintent.live import LiveLoop, sim_source
+from gazeintent.pipeline import Pipeline
 from gazeintent.recording import BagWriter, replay_bag, rerun
 from gazeintent.sources import PupilRecording
 from gazeintent.types import Decision, GazeSample, Selection
@@ -58,9 +59,9 @@ def test_sim_pipeline_selects_the_looked_at_objects(tmp_path: Path) -> None:
     config = load_pick_config(REPO / "python" / "gazeintent" / "robot" / "picks_example.toml")
     executor = PickExecutor(config, link)
     bag = tmp_path / "session"
-    loop = LiveLoop(src, lambda image: boxes, None, GazeEMD(),
-                    GestureConfirmer(GestureConfig(source="confidence", on_backwards="skip")),
-                    executor, link, BagWriter(bag))
+    pipeline = Pipeline(GazeEMD(), GestureConfirmer(GestureConfig(source="confidence", on_backwards="skip")),
+                        detector=lambda image: boxes, track=False, errors="count")
+    loop = LiveLoop(src, pipeline, executor, link, BagWriter(bag))
     stop = threading.Event()
     _stop_when_finished(standin, stop)
     try:
@@ -119,7 +120,9 @@ def test_detector_errors_are_counted_not_fatal() -> None:
 
     stop = threading.Event()
     _stop_when_finished(standin, stop)
-    loop = LiveLoop(src, broken)
+    from gazeintent.intent import GazeEMD
+
+    loop = LiveLoop(src, Pipeline(GazeEMD(), detector=broken, errors="count"))
     try:
         status = loop.run(duration=60, stop=stop)
     finally:
@@ -127,7 +130,7 @@ def test_detector_errors_are_counted_not_fatal() -> None:
         standin.stop()
     assert status.errors.get("detector", 0) > 0
     assert status.source.received["gaze"] > 500
-    assert "dropped/errors" in status.line()
+    assert "detector errors" in status.line()
 
 
 def test_run_command_ctrl_c_shuts_down_cleanly(tmp_path: Path) -> None:
@@ -193,7 +196,7 @@ def test_saliency_runs_in_the_detection_worker_not_in_front_of_gaze(monkeypatch:
     boxes = scene.detections()
     stop = threading.Event()
     _stop_when_finished(standin, stop)
-    loop = LiveLoop(src, lambda image: boxes, None, GazeEMD())
+    loop = LiveLoop(src, Pipeline(GazeEMD(), detector=lambda image: boxes, track=False, errors="count"))
     try:
         status = loop.run(duration=60, stop=stop)
     finally:

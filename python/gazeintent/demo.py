@@ -4,7 +4,7 @@ A simulated participant (:mod:`gazeintent.simulate`) first observes each object 
 table (:mod:`gazeintent.scene`, real photographs, seen from closer than in the evaluation:
 ``DEMO_SCALE``) and then selects objects with the eye gesture.
 Per world frame the detector (YOLOv3-tiny, when ``gazeintent fetch-model`` has installed it; else
-the scene's ground-truth boxes — the output says which) finds the objects, the IoU tracker gives
+the scene's ground-truth boxes — the output says which) finds the objects, the object tracker gives
 them stable ids, GazeEMD decides per gaze sample which object is looked at, the fixation
 baseline runs alongside for comparison, the GestureConfirmer turns eye closures into selections
 and each selection goes to the robot pick executor over the ``none`` link in dry-run (nothing is
@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -28,9 +27,9 @@ from gazeintent.evaluation import kappa, match_selections
 from gazeintent.intent import GazeEMD
 from gazeintent.scene import Scene, table_scene
 from gazeintent.simulate import FRAME_HZ, Segment, camera, make_participant, simulate
-from gazeintent.types import Detection, Frame, GazeSample, Selection
+from gazeintent.types import Detection, GazeSample, Selection
 
-__all__ = ["add_arguments", "main", "run_demo", "dedupe", "detect_scene"]
+__all__ = ["add_arguments", "main", "run_demo", "detect_scene"]
 
 log = logging.getLogger(__name__)
 
@@ -54,24 +53,6 @@ def _box(d: Detection) -> tuple[float, float, float, float]:
     return (d.x0, d.y0, d.x1, d.y1)
 
 
-def dedupe(dets: list[Detection], cover: float = 0.7) -> list[Detection]:
-    """Drop a detection when a better-scored one of the same class covers ≥ ``cover`` of it
-    (YOLOv3-tiny's two heads often both report one object; two boxes of one object would
-    compete in the 1-NN)."""
-    keep: list[Detection] = []
-    for d in sorted(dets, key=lambda d: -d.score):
-        dup = False
-        for k in keep:
-            iw = max(0.0, min(d.x1, k.x1) - max(d.x0, k.x0))
-            ih = max(0.0, min(d.y1, k.y1) - max(d.y0, k.y0))
-            if k.label == d.label and iw * ih >= cover * min(d.area, k.area):
-                dup = True
-                break
-        if not dup:
-            keep.append(d)
-    return keep
-
-
 def detect_scene(scene: Scene, use_detector: bool = True) -> tuple[Any, str]:
     """The detector to use on the scene frames and a sentence saying which one it is."""
     if use_detector:
@@ -79,11 +60,11 @@ def detect_scene(scene: Scene, use_detector: bool = True) -> tuple[Any, str]:
 
         try:
             # 416 input finds the cat, cup and person; fall back to the default size.
-            return load_default_detector(input_size=416), f"YOLOv3-tiny (COCO, 416) detector at {DETECTOR_HZ:g} Hz + IoU tracker"
+            return load_default_detector(input_size=416), f"YOLOv3-tiny (COCO, 416) detector at {DETECTOR_HZ:g} Hz + object tracker"
         except Exception:
             pass
         try:
-            return load_default_detector(), f"YOLOv3-tiny (COCO) detector at {DETECTOR_HZ:g} Hz + IoU tracker"
+            return load_default_detector(), f"YOLOv3-tiny (COCO) detector at {DETECTOR_HZ:g} Hz + object tracker"
         except Exception as exc:  # ModelUnavailableError or a broken install: fall back, say so
             return None, f"ground-truth boxes of the scene (detector unavailable: {exc})"
     return None, "ground-truth boxes of the scene (--no-detector)"
@@ -92,8 +73,9 @@ def detect_scene(scene: Scene, use_detector: bool = True) -> tuple[Any, str]:
 def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool = True, progress: bool = True) -> dict[str, Any]:
     """Run the demo; returns the summary (also written to out/summary.json)."""
     from gazeintent.baselines import FixationClassifier
-    from gazeintent.detection.tracking import IoUTracker
+    from gazeintent.detection.tracking import merge_duplicates
     from gazeintent.gesture import GestureConfirmer
+    from gazeintent.pipeline import Pipeline, TrackedFrame
 
     t_start = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
@@ -101,7 +83,7 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
     detector, box_source = detect_scene(scene, use_detector)
     # Which scene objects can be selected at all: with the detector, those it finds.
     if detector is not None:
-        first = dedupe(detector.detect(scene.image))
+        first = merge_duplicates(detector.detect(scene.image))
         found = [o for o in scene.objects if any(_iou(o.box, _box(d)) > 0.3 for d in first)]
     else:
         found = list(scene.objects)
@@ -122,11 +104,13 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
     part = make_participant(seed * 1000 + 7, duration_hint=sum(s.duration for s in segs))
     rec = simulate(scene, segs, part)
 
-    tracker = IoUTracker()
-    emd = GazeEMD(seed=seed)
-    fix = FixationClassifier(camera())
-    gesture = GestureConfirmer(labels={o.object_id: o.label for o in scene.objects})
     link, executor, robot_note = _robot(sorted({o.label for o in scene.objects}))
+    det_every = max(1, int(round(FRAME_HZ / DETECTOR_HZ)))  # the tracker carries boxes in between
+    # The one per-sample step (gazeintent.pipeline), with the detector and tracker when there is
+    # a detector; the fixation baseline gets the very same tracked objects.
+    emd_pipe = Pipeline(GazeEMD(seed=seed), GestureConfirmer(),
+                        detector=detector.detect if detector is not None else None, detect_every=det_every)
+    fix_pipe = Pipeline(FixationClassifier(camera()))
     # track id -> scene object id (by IoU with the ground-truth boxes), for scoring only.
     track_to_obj: dict[int, int] = {}
     n = len(rec)
@@ -134,42 +118,30 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
     pred_fix = np.full(n, -1)
     selections: list[Selection] = []
     picks: list[dict[str, Any]] = []
-    last_f = -1
-    dets: list[Detection] = []
-    det_every = max(1, int(round(FRAME_HZ / DETECTOR_HZ)))  # boxes held between detector runs
-    ev_i = 0
-    for i in tqdm(range(n), desc="demo", disable=not progress, unit="sample", mininterval=0.5):
-        f = rec.frame_index(i)
-        new = f != last_f
-        frame = None
-        if new:
-            last_f = f
-            if detector is not None:
-                if f % det_every == 0:
-                    dets = tracker.update(dedupe(detector.detect(scene.image)))
-                    frame = Frame(float(rec.frame_t[f]), f, scene.image)
-            else:
-                dets = rec.detections(f)
-                frame = Frame(float(rec.frame_t[f]), f, scene.image)
+    dets: tuple[Detection, ...] = ()
+    i = 0
+    items = rec.items()
+    for item in tqdm(items, desc="demo", disable=not progress, unit="item", mininterval=0.5, total=None):
+        if isinstance(item, TrackedFrame):
+            # With a detector the scene's true boxes are not used: the detector sees the frame.
+            tracked = emd_pipe.track(item.frame) if detector is not None else item
+            dets = tracked.objects
             for d in dets:
                 if d.track_id is not None and d.track_id not in track_to_obj:
                     best = max(scene.objects, key=lambda o: _iou(o.box, _box(d)))
                     if _iou(best.box, _box(d)) > 0.3:
                         track_to_obj[d.track_id] = best.object_id
-        t = float(rec.t[i])
-        events = []
-        while ev_i < len(rec.eye_events) and rec.eye_events[ev_i].timestamp <= t:
-            events.append(rec.eye_events[ev_i])
-            ev_i += 1
-        s = GazeSample(t, float(rec.x[i]), float(rec.y[i]), float(rec.confidence[i]))
-        d_emd = emd.update(frame, dets if frame is not None else None, (s,), eye_events=events or None)
-        d_fix = fix.update(frame, dets, s if math.isfinite(s.x) else GazeSample(t, s.x, s.y, 0.0))
-        pred_emd[i] = track_to_obj.get(d_emd.target, -1) if d_emd.target is not None else -1
-        pred_fix[i] = track_to_obj.get(d_fix.target, -1) if d_fix.target is not None else -1
-        new_sel = gesture.update_decision(d_emd) + gesture.update_gaze(s)
-        for sel in new_sel:
+            item = tracked
+        step = emd_pipe.feed(item)
+        d_fix = fix_pipe.feed(item).decision
+        for sel in step.selections:
             selections.append(sel)
-            picks.append(_submit(executor, sel, dets, robot_note))
+            picks.append(_submit(executor, link, sel, emd_pipe.object(sel.track_id), robot_note))
+        if isinstance(item, GazeSample):
+            d_emd = step.decision
+            pred_emd[i] = track_to_obj.get(d_emd.target, -1) if d_emd is not None and d_emd.target is not None else -1
+            pred_fix[i] = track_to_obj.get(d_fix.target, -1) if d_fix is not None and d_fix.target is not None else -1
+            i += 1
     valid = ~rec.blink
     kap = {}
     for name, pred in (("emd", pred_emd), ("fixation_online", pred_fix)):
@@ -180,20 +152,23 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
     sel_objs = [Selection(s.timestamp, track_to_obj.get(s.track_id, -1), s.label, s.confidence, s.closure_start, s.closure_end) for s in selections]
     table = match_selections(sel_objs, rec.closures)
     names = {o.object_id: o.name for o in scene.objects}
+    labels = {o.object_id: o.label for o in scene.objects}
     summary: dict[str, Any] = {
         "boxes": box_source,
         "objects_in_scene": [o.name for o in scene.objects],
         "objects_not_detected": missed,
         "intended_selections": [names[i] for i in intended],
         "closure_durations_s": [round(b - a, 3) for a, b, _ in rec.closures],
-        "selected": [{"t": round(s.timestamp, 3), "object": names.get(track_to_obj.get(s.track_id, -1), s.label), "label": s.label} for s in selections],
+        # Per selection: the object intended at that closure (simulator's truth) and its label,
+        # next to the label the selection carries and the one the robot link received.
+        "selected": [_selection_row(s, rec.closures, names, labels, p) for s, p in zip(selections, picks)],
         "selections_vs_intended": table,
         "kappa_multiclass": kap,
         "kappa_per_object": {names[o.object_id]: {m: kappa((rec.label == o.object_id)[valid], (p == o.object_id)[valid])
                                                   for m, p in (("emd", pred_emd), ("fixation_online", pred_fix))} for o in found},
         "robot": robot_note,
         "picks": picks,
-        "gaze_dropped": emd.dropped,
+        "gaze_dropped": emd_pipe.classifier.dropped,  # type: ignore[attr-defined]
         "samples": int(n),
         "simulated_seconds": float(n / 200.0),
         "elapsed_s": round(time.perf_counter() - t_start, 2),
@@ -203,7 +178,7 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
             link.close()
         except Exception:  # closing a dry-run link must not fail the demo
             pass
-    _plot(scene, rec, pred_emd, dets, track_to_obj, out / "scene.png", box_source)
+    _plot(scene, rec, pred_emd, list(dets), track_to_obj, out / "scene.png", box_source)
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     return summary
 
@@ -231,17 +206,45 @@ def _robot(labels: list[str]) -> tuple[Any, Any, str]:
         return None, None, f"robot link unavailable ({exc}); selections only logged"
 
 
-def _submit(executor: Any, sel: Selection, dets: list[Detection], note: str) -> dict[str, Any]:
+def _submit(executor: Any, link: Any, sel: Selection, det: Detection | None, note: str) -> dict[str, Any]:
+    """Hand a selection to the pick executor; report what the robot link received for it."""
     if executor is None:
         log.info("selection %s (robot link unavailable)", sel)
-        return {"label": sel.label, "status": "logged"}
-    det = next((d for d in dets if d.track_id == sel.track_id), None)
+        return {"label": sel.label, "status": "logged", "received_label": None}
+    sent_before = len(getattr(link, "sent", []))
     try:
         res = executor.submit(sel, det).result(timeout=5.0)
         status = getattr(res, "status", res)
-        return {"label": sel.label, "status": str(getattr(status, "value", status)), "reason": getattr(res, "reason", "")}
+        row = {"label": getattr(res, "label", sel.label), "status": str(getattr(status, "value", status)),
+               "reason": getattr(res, "reason", "")}
     except Exception as exc:
-        return {"label": sel.label, "status": "error", "reason": str(exc)}
+        row = {"label": sel.label, "status": "error", "reason": str(exc)}
+    row["received_label"] = _received_label(getattr(link, "sent", [])[sent_before:])
+    return row
+
+
+def _received_label(sent: list[tuple[str, object]]) -> str | None:
+    """The label in the selection message (std_msgs/String JSON) among messages the link sent."""
+    for _topic, msg in sent:
+        data = getattr(msg, "data", None)
+        if isinstance(data, str) and data.startswith("{"):
+            try:
+                payload = json.loads(data)
+            except ValueError:
+                continue
+            if payload.get("type") == "selection":
+                return str(payload.get("label"))
+    return None
+
+
+def _selection_row(sel: Selection, closures: list[tuple[float, float, int | None]], names: dict[int, str],
+                   labels: dict[int, str], pick: dict[str, Any]) -> dict[str, Any]:
+    closure = min(closures, key=lambda c: abs(c[0] - sel.closure_start), default=None)
+    oid = closure[2] if closure is not None and abs(closure[0] - sel.closure_start) < 0.2 else None
+    return {"t": round(sel.timestamp, 3), "track_id": sel.track_id, "label": sel.label,
+            "intended_object": names.get(oid) if oid is not None else None,
+            "intended_label": labels.get(oid) if oid is not None else None,
+            "robot_received_label": pick.get("received_label")}
 
 
 def _plot(scene: Scene, rec: Any, pred: np.ndarray, dets: list[Detection], track_to_obj: dict[int, int], path: Path, source: str) -> None:
@@ -279,7 +282,7 @@ def main(args: argparse.Namespace) -> int:
     if s["objects_not_detected"]:
         print(f"not detected (cannot be selected): {', '.join(s['objects_not_detected'])}")
     print(f"intended : {', '.join(s['intended_selections'])}")
-    print(f"selected : {', '.join(x['object'] for x in s['selected']) or '(none)'}")
+    print(f"selected : {', '.join(x['label'] for x in s['selected']) or '(none)'}")
     t = s["selections_vs_intended"]
     print(f"attempts {t['attempts']}: correct {t['correct']}, wrong object {t['deletion_classification']}, "
           f"gesture missed {t['deletion_detection']}, unintended {t['insertions']} "

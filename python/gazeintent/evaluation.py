@@ -26,17 +26,17 @@ import json
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
 from gazeintent.events import EventCounts, classify_events, table_i
 from gazeintent.hypothesis import HypothesisCache
-from gazeintent.intent import DEFAULTS, GazeEMD
+from gazeintent.intent import DEFAULTS, MEASURE_DEFAULTS, GazeEMD
 from gazeintent.scene import TABLE_LAYOUT, single_object_scene, table_scene
 from gazeintent.simulate import (
     Recording,
@@ -46,10 +46,10 @@ from gazeintent.simulate import (
     observing_script,
     simulate,
 )
-from gazeintent.types import Decision, Detection, Frame, GazeSample, Selection
+from gazeintent.pipeline import Classifier, Confirmer, Pipeline
+from gazeintent.types import GazeSample, Selection
 
 __all__ = [
-    "Classifier",
     "run_recording",
     "observing_experiment",
     "interaction_experiment",
@@ -69,26 +69,14 @@ log = logging.getLogger(__name__)
 # the best pixel row of the tuning table — to measure whether normalising helps.
 METHODS = ("emd", "emd_px", "kl", "bhattacharyya", "fixation", "fixation_online", "hitscan")
 EMD_PX = {"l": 2000, "k": 40, "bin_width": 7.93, "threshold": 37.1}
-# Thresholds of the KL and Bhattacharyya variants, chosen on the tuning seeds like EMD's.
-# (Same l and k as EMD — the same hypothetic points and window — each at its best bin width for
-# that l, k in the tuning table.)
-KL_THRESHOLD = 3.85
-KL_BIN_WIDTH = 0.1
-BHATT_THRESHOLD = 0.829
-BHATT_BIN_WIDTH = 0.1
+# The KL and Bhattacharyya variants use their own tuned bin width and threshold
+# (gazeintent.intent.MEASURE_DEFAULTS), with the same l and k as EMD: the same hypothetic
+# points and gaze window.
 
 
 TUNING_GRID: dict[str, list[Any]] = {"l": [500, 2000, 8000], "k": [40, 80], "bin_width": [0.025, 0.05, 0.1], "normalize": [True]}
 TUNING_GRID_2D: dict[str, list[Any]] = {"l": [8000], "k": [40, 80], "bin_width": [0.05, 0.1, 0.2], "normalize": [True]}
 TUNING_GRID_PIXELS: dict[str, list[Any]] = {"l": [2000], "k": [40, 80], "bin_width": [0.025, 0.05, 0.1], "normalize": [False]}
-
-
-class Classifier(Protocol):
-    """Anything with GazeEMD's per-frame surface."""
-
-    def update(self, frame: Any, detections: Any, gaze: Any) -> Decision:
-        """Feed one frame's boxes (frame may be None) and the new gaze; return the Decision."""
-        ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,12 +104,12 @@ def participant_seed(base: int, p: int) -> int:
 
 @dataclass(slots=True)
 class RunResult:
-    """Per-sample output of one classifier over a recording: predicted object id (-1 = none)
-    and the distance to ``focus_id`` (inf when unknown)."""
+    """Per-sample output of one classifier over a recording: predicted object id (-1 = none),
+    the distance to ``focus_id`` (inf when unknown), and the selections its gesture confirmed."""
 
     pred: np.ndarray
     dist: np.ndarray
-    decisions_at: list[Decision]
+    selections: list[Selection]
 
 
 def _emd_family(l: int, k: int, seed: int, params: dict[str, tuple[float, float]], normalize: bool = True) -> dict[str, GazeEMD]:
@@ -147,10 +135,9 @@ def default_classifiers(seed: int, rec: Recording | None = None, methods: Sequen
     from gazeintent.baselines import FixationClassifier, HitScanClassifier
     from gazeintent.baselines.classifiers import OfflineFixationClassifier
 
-    params = {"emd": (float(DEFAULTS["bin_width"]), float(DEFAULTS["threshold"])),
-              "kl": (KL_BIN_WIDTH, KL_THRESHOLD), "bhattacharyya": (BHATT_BIN_WIDTH, BHATT_THRESHOLD)}
+    params = {m: MEASURE_DEFAULTS[(m, "radial")] for m in ("emd", "kl", "bhattacharyya")}
     out: dict[str, Classifier] = dict(
-        _emd_family(int(DEFAULTS["l"]), int(DEFAULTS["k"]), seed, {m: params[m] for m in params if m in methods})
+        _emd_family(DEFAULTS.l, DEFAULTS.k, seed, {m: params[m] for m in params if m in methods})
     )
     if "emd_px" in methods:
         emd = out.get("emd")
@@ -170,54 +157,33 @@ def run_recording(
     rec: Recording,
     classifiers: dict[str, Classifier],
     focus_id: int | None = None,
-    on_decision: Callable[[int, dict[str, Decision]], None] | None = None,
+    confirmers: dict[str, Confirmer] | None = None,
 ) -> dict[str, RunResult]:
-    """Feed the recording sample by sample (200 Hz) to every classifier.
-
-    A new world frame (30 fps) brings its jittered boxes and the scene image; GazeEMD gets
-    ``frame=None, detections=None`` between frames (unchanged boxes). Baselines get the frame's
-    detections on every call. NaN samples (tracking loss) are passed to GazeEMD as they are (it
-    drops and counts them) and to the baselines with confidence 0 (their detectors reject NaN).
-    """
+    """Feed the recording (:meth:`Recording.items`: 30 fps frames with their jittered boxes, eye
+    events, 200 Hz gaze) through one :class:`~gazeintent.pipeline.Pipeline` per classifier —
+    the same per-sample step as the live loop — with that classifier's gesture confirmer from
+    ``confirmers`` if any. NaN samples (tracking loss) are passed as they are: every classifier
+    counts them as lost."""
+    confirmers = confirmers or {}
+    pipes = {name: Pipeline(clf, confirmers.get(name)) for name, clf in classifiers.items()}
     n = len(rec)
     pred = {k: np.full(n, -1, dtype=np.int64) for k in classifiers}
     dist = {k: np.full(n, math.inf) for k in classifiers}
-    image = rec.scene.image
-    ev = rec.eye_events
-    ev_i = 0
-    last_f = -1
-    dets: list[Detection] = []
-    frame_obj: Frame | None = None
-    xs, ys, cs, ts = rec.x, rec.y, rec.confidence, rec.t
-    for i in range(n):
-        f = rec.frame_index(i)
-        new = f != last_f
-        if new:
-            dets = rec.detections(f)
-            frame_obj = Frame(float(rec.frame_t[f]), f, image)
-            last_f = f
-        t = float(ts[i])
-        events = []
-        while ev_i < len(ev) and ev[ev_i].timestamp <= t:
-            events.append(ev[ev_i])
-            ev_i += 1
-        x, y = float(xs[i]), float(ys[i])
-        s = GazeSample(t, x, y, float(cs[i]))
-        s_base = s if math.isfinite(x) and math.isfinite(y) else GazeSample(t, x, y, 0.0)
-        decs: dict[str, Decision] = {}
-        for name, clf in classifiers.items():
-            if isinstance(clf, GazeEMD):
-                d = clf.update(frame_obj if new else None, dets if new else None, (s,), eye_events=events or None)
-            else:
-                d = clf.update(frame_obj if new else None, dets, s_base)
-            decs[name] = d
-            if d.target is not None:
-                pred[name][i] = d.target
-            if focus_id is not None:
-                dist[name][i] = d.distances.get(focus_id, math.inf)
-        if on_decision is not None:
-            on_decision(i, decs)
-    return {k: RunResult(pred[k], dist[k], []) for k in classifiers}
+    sels: dict[str, list[Selection]] = {k: [] for k in classifiers}
+    i = 0
+    for item in rec.items():
+        is_gaze = isinstance(item, GazeSample)
+        for name, pipe in pipes.items():
+            step = pipe.feed(item)
+            sels[name] += step.selections
+            d = step.decision
+            if is_gaze and d is not None:
+                if d.target is not None:
+                    pred[name][i] = d.target
+                if focus_id is not None:
+                    dist[name][i] = d.distances.get(focus_id, math.inf)
+        i += is_gaze
+    return {k: RunResult(pred[k], dist[k], sels[k]) for k in classifiers}
 
 
 def kappa(gt_on: np.ndarray, pred_on: np.ndarray) -> float:
@@ -331,16 +297,8 @@ def interaction_experiment(cfg: EvalConfig, progress: bool = True) -> dict[str, 
         rng = np.random.default_rng([ps, 77])
         script, intended = interaction_script(ids, cfg.attempts, rng)
         rec = simulate(scene, script, make_participant(ps * 10 + 9, duration_hint=cfg.attempts * 4.0))
-        clf = GazeEMD(seed=ps)
-        gest = GestureConfirmer(labels={o.object_id: o.label for o in scene.objects})
-        selections: list[Selection] = []
-
-        def feed(i: int, decs: dict[str, Decision]) -> None:
-            selections.extend(gest.update_decision(decs["emd"]))
-            s = GazeSample(float(rec.t[i]), float(rec.x[i]), float(rec.y[i]), float(rec.confidence[i]))
-            selections.extend(gest.update_gaze(s))
-
-        run_recording(rec, {"emd": clf}, on_decision=feed)
+        res = run_recording(rec, {"emd": GazeEMD(seed=ps)}, confirmers={"emd": GestureConfirmer()})
+        selections = res["emd"].selections
         m = match_selections(selections, rec.closures)
         m["closure_durations_s"] = [round(b - a, 3) for a, b, _ in rec.closures]  # type: ignore[assignment]
         per_participant.append(m)
@@ -513,8 +471,8 @@ def main(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res: dict[str, Any] = {
         "config": {f: getattr(cfg, f) for f in cfg.__dataclass_fields__},
-        "classifier_defaults": {**DEFAULTS, "normalize": True, "kl": [KL_BIN_WIDTH, KL_THRESHOLD],
-                                "bhattacharyya": [BHATT_BIN_WIDTH, BHATT_THRESHOLD], "emd_px": EMD_PX},
+        "classifier_defaults": {**{f"{m}-{sig}": list(v) for (m, sig), v in MEASURE_DEFAULTS.items()},
+                                "l": DEFAULTS.l, "k": DEFAULTS.k, "normalize": DEFAULTS.normalize, "emd_px": EMD_PX},
     }
     res["observing"] = observing_experiment(cfg, progress)
     res["interaction"] = interaction_experiment(cfg, progress)

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
 from typing import Literal
@@ -114,10 +113,10 @@ class GestureConfirmer:
     """The gesture state machine; see the module docstring. Each ``update_*`` returns the
     Selections it confirmed (a list, almost always empty)."""
 
-    def __init__(self, config: GestureConfig | None = None, labels: Mapping[int, str] | None = None) -> None:
-        """``labels`` (optional) names track ids; otherwise Decision.label, else ``"object <id>"``."""
+    def __init__(self, config: GestureConfig | None = None) -> None:
+        """A selection is labelled with the label its decisions carried for the chosen track
+        (the tracker's voted label), else ``"object <id>"``."""
         self.config = config or GestureConfig()
-        self.labels = dict(labels or {})
         self.state = GestureState.OPEN
         self._closure_start: float | None = None
         self._reopen_at: float | None = None
@@ -276,7 +275,6 @@ class GestureConfirmer:
         share = best / len(window)
         if share < cfg.min_attention:
             return None
-        label = self.labels.get(track_id) or next(
-            (d.label for d in reversed(window) if d.target == track_id and d.label), None
-        ) or f"object {track_id}"
+        label = next((d.label for d in reversed(window) if d.target == track_id and d.label), None
+                     ) or f"object {track_id}"
         return track_id, share, label

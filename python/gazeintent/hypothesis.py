@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -156,8 +157,15 @@ class HypothesisCache:
         self._warned: set[int] = set()
         self._stale: set[int] = set()
         self.version = 0  # bumped whenever any entry changes (lets callers cache stacked arrays)
+        # A worker thread may fill the cache (Pipeline.track) while the gaze thread reads it.
+        self._lock = threading.RLock()
 
     def get(self, track_id: int, det: Detection, frame: np.ndarray | None) -> Hypothesis | None:
+        """The hypothesis of ``track_id`` for box ``det`` (see :meth:`_get`); thread-safe."""
+        with self._lock:
+            return self._get(track_id, det, frame)
+
+    def _get(self, track_id: int, det: Detection, frame: np.ndarray | None) -> Hypothesis | None:
         """The hypothesis of ``track_id`` for box ``det``.
 
         Recomputed when the box moved by more than ``box_tolerance`` and a frame is given. With
@@ -205,6 +213,10 @@ class HypothesisCache:
 
     def prune(self, keep: set[int]) -> None:
         """Forget tracks not in ``keep`` (tracks that ended)."""
+        with self._lock:
+            self._prune(keep)
+
+    def _prune(self, keep: set[int]) -> None:
         for tid in [t for t in self._entries if t not in keep]:
             self._entries.pop(tid, None)
             self._boxes.pop(tid, None)

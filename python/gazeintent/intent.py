@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Sequence
-from typing import Literal
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 
@@ -40,20 +41,70 @@ from gazeintent.hypothesis import Hypothesis, HypothesisCache, kernel, validate_
 from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample
 from gazeintent.window import GazeWindow
 
-__all__ = ["GazeEMD", "DEFAULTS"]
+__all__ = ["GazeEMD", "GazeEMDConfig", "DEFAULTS", "MEASURE_DEFAULTS"]
 
 Measure = Literal["emd", "kl", "bhattacharyya"]
 SignatureKind = Literal["radial", "2d"]
 
-# Chosen on the simulator's TUNING seeds (grid search; table and command in docs/evaluation.md).
-# Best EMD row of `gazeintent eval --tune` (2 tuning participants × 4 objects, base seed 101;
-# table in docs/evaluation.md).
-DEFAULTS: dict[str, float | int] = {
-    "l": 2000,
-    "k": 40,
-    "bin_width": 0.05,
-    "threshold": 0.245,
+# (bin width, threshold) per (measure, signature), each chosen on the simulator's TUNING seeds
+# (`gazeintent eval --tune`: 2 tuning participants × 4 objects, base seed 101; tables in
+# docs/evaluation.md) at l = 2000, k = 40 for the radial signatures and l = 8000, k = 40 for 2-D.
+# Units: bin width in box diagonals; EMD thresholds in box diagonals, KL in nats,
+# Bhattacharyya (Hellinger, as cv2.compareHist) in [0, 1].
+MEASURE_DEFAULTS: dict[tuple[str, str], tuple[float, float]] = {
+    ("emd", "radial"): (0.05, 0.245),
+    ("kl", "radial"): (0.1, 3.85),
+    ("bhattacharyya", "radial"): (0.1, 0.829),
+    ("emd", "2d"): (0.1, 0.459),
 }
+
+
+@dataclass(frozen=True, slots=True)
+class GazeEMDConfig:
+    """Every parameter of :class:`GazeEMD`, with the tuned defaults of its measure.
+
+    Build it with :meth:`for_measure` so that the bin width and the threshold are the ones tuned
+    for that measure and signature (a KL classifier with EMD's threshold never selects anything).
+    See :class:`GazeEMD` for what each field means.
+    """
+
+    l: int = 2000
+    k: int = 40
+    bin_width: float = 0.05
+    threshold: float = 0.245
+    measure: Measure = "emd"
+    signature: SignatureKind = "radial"
+    min_confidence: float = 0.6
+    seed: int = 0
+    normalize: bool = True
+    box_tolerance: float = 0.5
+
+    @classmethod
+    def for_measure(cls, measure: Measure = "emd", signature: SignatureKind = "radial", **overrides: Any) -> GazeEMDConfig:
+        """The tuned configuration of ``measure`` × ``signature``, with ``overrides`` applied
+        (None values are ignored). Raises ValueError for a combination that was never tuned,
+        unless both ``bin_width`` and ``threshold`` are given."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        unknown = set(given) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise TypeError(f"unknown GazeEMDConfig fields: {sorted(unknown)}")
+        tuned = MEASURE_DEFAULTS.get((measure, signature))
+        if tuned is None and not {"bin_width", "threshold"} <= set(given):
+            raise ValueError(f"no tuned defaults for measure={measure!r}, signature={signature!r}: "
+                             "give bin_width and threshold")
+        if given.get("normalize") is False and not {"bin_width", "threshold"} <= set(given):
+            raise ValueError("normalize=False measures distances in pixels: give bin_width and threshold "
+                             "(the tuned ones are in box diagonals)")
+        base: dict[str, Any] = {"measure": measure, "signature": signature}
+        if tuned is not None:
+            base["bin_width"], base["threshold"] = tuned
+        if signature == "2d":
+            base["l"] = 8000
+        return cls(**{**base, **given})
+
+
+# The paper's EMD with radial signatures: the defaults of GazeEMD().
+DEFAULTS = GazeEMDConfig()
 
 
 class GazeEMD:
@@ -83,22 +134,41 @@ class GazeEMD:
         a box that moved by at most this many pixels on every edge keeps its cached saliency.
     cache:
         share a :class:`HypothesisCache` between classifiers (must match l, k, seed).
+    config:
+        a whole :class:`GazeEMDConfig` instead of the keywords above.
+
+    Parameters left out (None) take the values tuned for ``measure`` and ``signature``
+    (:data:`MEASURE_DEFAULTS`): ``GazeEMD(measure="kl")`` uses KL's own bin width and threshold.
     """
 
     def __init__(
         self,
-        l: int = int(DEFAULTS["l"]),
-        k: int = int(DEFAULTS["k"]),
-        bin_width: float = float(DEFAULTS["bin_width"]),
-        threshold: float = float(DEFAULTS["threshold"]),
+        l: int | None = None,
+        k: int | None = None,
+        bin_width: float | None = None,
+        threshold: float | None = None,
         measure: Measure = "emd",
         signature: SignatureKind = "radial",
-        min_confidence: float = 0.6,
-        seed: int = 0,
-        normalize: bool = True,
-        box_tolerance: float = 0.5,
+        min_confidence: float | None = None,
+        seed: int | None = None,
+        normalize: bool | None = None,
+        box_tolerance: float | None = None,
         cache: HypothesisCache | None = None,
+        *,
+        config: GazeEMDConfig | None = None,
     ) -> None:
+        if config is None:
+            if measure not in ("emd", "kl", "bhattacharyya"):
+                raise ValueError(f"measure must be 'emd', 'kl' or 'bhattacharyya', got {measure!r}")
+            if signature not in ("radial", "2d"):
+                raise ValueError(f"signature must be 'radial' or '2d', got {signature!r}")
+            config = GazeEMDConfig.for_measure(
+                measure, signature, l=l, k=k, bin_width=bin_width, threshold=threshold,
+                min_confidence=min_confidence, seed=seed, normalize=normalize, box_tolerance=box_tolerance)
+        self.config = config
+        l, k, bin_width, threshold = config.l, config.k, config.bin_width, config.threshold
+        measure, signature, seed = config.measure, config.signature, config.seed
+        min_confidence, normalize, box_tolerance = config.min_confidence, config.normalize, config.box_tolerance
         if measure not in ("emd", "kl", "bhattacharyya"):
             raise ValueError(f"measure must be 'emd', 'kl' or 'bhattacharyya', got {measure!r}")
         if signature not in ("radial", "2d"):
@@ -192,6 +262,16 @@ class GazeEMD:
             method=self.method,
             label=self._detections[i].label if target is not None else None,
         )
+
+    def prepare(self, frame: Frame | np.ndarray, detections: Sequence[Detection]) -> None:
+        """Compute (or reuse) the hypothetic gaze of every object on ``frame`` ahead of the next
+        :meth:`update`, so that a caller can do the saliency work in another thread than the
+        gaze (the pipeline's :meth:`~gazeintent.pipeline.Pipeline.track`). The cache is
+        thread-safe; objects are named by ``track_id`` (or list index) as in :meth:`update`."""
+        image = frame.image if isinstance(frame, Frame) else frame
+        validate_frame(image)
+        for i, d in enumerate(detections):
+            self.cache.get(d.track_id if d.track_id is not None else i, d, image)
 
     def distances(self, hyps: Sequence[Hypothesis | None]) -> np.ndarray:
         """Distances of the current window to the given hypotheses (inf where None)."""

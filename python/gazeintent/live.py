@@ -1,24 +1,27 @@
-"""The live loop (``gazeintent run``): source → detector → tracker → GazeEMD → gesture → robot.
+"""The live loop (``gazeintent run``): source → detector → tracker → classifier → gesture → robot.
+
+The per-sample step itself is :class:`gazeintent.pipeline.Pipeline` — the same one that
+``replay --rerun``, ``demo`` and ``eval`` run; this module adds the threads, the I/O and the robot.
 
 Threads and why:
 
-* the **main loop** reads the source and handles every gaze sample at once: GazeEMD update →
-  Decision → gesture state machine → (confirmed) Selection → robot. Nothing slow runs here, so
-  a 200 Hz gaze stream is never held back by images.
-* a **detection worker** runs the detector and tracker on the *newest* world frame (older frames
-  waiting for it are skipped and counted) and, for GazeEMD, fills its hypothesis cache (the
-  saliency of each new or moved box) so that this work is not done in front of a gaze sample;
-  its result — the frame and its tracked boxes — is picked up by the main loop at the next gaze
-  sample. The cache is shared under a lock held per box by the worker and per update by the loop.
+* the **main loop** reads the source and feeds every gaze sample and eye event to the pipeline at
+  once: Decision → gesture state machine → (confirmed) Selection → robot. Nothing slow runs here,
+  so a 200 Hz gaze stream is never held back by images.
+* a **detection worker** runs :meth:`Pipeline.track <gazeintent.pipeline.Pipeline.track>` (detector,
+  duplicate merge, tracker and the classifier's per-frame work: the saliency of new or moved
+  boxes) on the *newest* world frame; older frames waiting for it are skipped and counted (that is
+  normal: the detector runs at its own rate, the tracker holds the boxes in between). Its result —
+  the frame and its tracked objects — is fed to the pipeline at the next gaze sample.
 * an **asynchronous recorder** (``--record BAG``) takes items from a queue and writes them to the
   rosbag2 bag (JPEG encoding of frames happens there, not in the loop).
 * the robot's :class:`~gazeintent.robot.PickExecutor` runs picks on its own thread; ``submit``
   never blocks. A robot command is only ever issued for a Selection the gesture confirmed.
 
 Errors inside a stage (a detector exception, a malformed frame) are logged (rate-limited) and
-counted in the status, never fatal; configuration errors (missing model, missing kernels) fail
-before the loop starts, with the fix in the message. Ctrl-C stops the loop cleanly: the source,
-worker, recorder (flushed) and robot link are closed in that order.
+counted in the status by name, never fatal; configuration errors (missing model, missing kernels)
+fail before the loop starts, with the fix in the message. Ctrl-C stops the loop cleanly: the
+source, worker, recorder (flushed) and robot link are closed in that order.
 """
 
 from __future__ import annotations
@@ -33,10 +36,11 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
+from gazeintent.pipeline import Pipeline, TrackedFrame
 from gazeintent.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
@@ -45,14 +49,6 @@ __all__ = ["LiveLoop", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMe
 log = logging.getLogger(__name__)
 
 DetectFn = Callable[[np.ndarray], Sequence[Detection]]
-
-
-class Tracker(Protocol):
-    """What the loop needs of a tracker (:class:`gazeintent.detection.tracking.IoUTracker`)."""
-
-    def update(self, detections: Sequence[Detection]) -> list[Detection]:
-        """This frame's detections with ``track_id`` set."""
-        ...
 
 
 class RateMeter:
@@ -98,26 +94,35 @@ class LiveStatus:
         src = self.source.state
         if self.source.state == "reconnecting":
             src += f" {self.source.current_gap:.1f}s"
-        err = sum(self.errors.values()) + self.source.dropped_total
-        return (f"{src} | gaze {self.gaze_hz:5.1f} Hz | frames {self.frame_hz:4.1f} | det {self.detect_hz:4.1f} | "
+        line = (f"{src} | gaze {self.gaze_hz:5.1f} Hz | frames {self.frame_hz:4.1f} | det {self.detect_hz:4.1f} Hz | "
                 f"latency p50 {self.latency_p50_ms:.2f} p99 {self.latency_p99_ms:.2f} ms | "
                 f"objects {self.objects} | target {self.target} | selections {self.selections} | "
-                f"picks {self.picks} | dropped/errors {err}")
+                f"picks {self.picks}")
+        problems = self.problems()
+        if problems:
+            line += " | " + ", ".join(f"{k} {v}" for k, v in problems.items())
+        return line
+
+    def problems(self) -> dict[str, int]:
+        """What went wrong so far, by name: messages the source dropped (``dropped <reason>``) and
+        errors of a stage (``<stage> errors``). Frames the detector skipped while busy are not a
+        problem (the detector runs at its own rate) and are not counted here."""
+        out = {f"dropped {k}": v for k, v in self.source.dropped.items() if v}
+        out.update({f"{k} errors" if not k.startswith("recorder") else k: v for k, v in self.errors.items() if v})
+        return out
 
 
 class DetectionWorker:
-    """Detector + tracker on the newest frame, in a thread; the loop never waits for it."""
+    """Runs ``track(frame) -> TrackedFrame`` on the newest frame, in a thread; the loop never
+    waits for it."""
 
-    def __init__(self, detect: DetectFn, tracker: Tracker | None, errors: DropCounter,
-                 prepare: Callable[[Frame, list[Detection]], None] | None = None) -> None:
-        self.detect = detect
-        self.tracker = tracker
-        self.prepare = prepare
+    def __init__(self, track: Callable[[Frame], TrackedFrame], errors: DropCounter) -> None:
+        self.track = track
         self.errors = errors
         self.skipped = 0
         self.rate = RateMeter()
         self._slot: Frame | None = None
-        self._result: tuple[Frame, list[Detection]] | None = None
+        self._result: TrackedFrame | None = None
         self._cv = threading.Condition()
         self._stop = False
         self._thread = threading.Thread(target=self._run, name="detection-worker", daemon=True)
@@ -131,8 +136,8 @@ class DetectionWorker:
             self._slot = frame
             self._cv.notify()
 
-    def take(self) -> tuple[Frame, list[Detection]] | None:
-        """The newest finished (frame, tracked detections), once; None if nothing new."""
+    def take(self) -> TrackedFrame | None:
+        """The newest finished frame with its tracked objects, once; None if nothing new."""
         with self._cv:
             r, self._result = self._result, None
             return r
@@ -146,19 +151,13 @@ class DetectionWorker:
                     return
                 frame, self._slot = self._slot, None
             try:
-                dets = list(self.detect(frame.image))
-                if self.tracker is not None:
-                    dets = self.tracker.update(dets)
-                else:  # without a tracker the list index is the id (stable only for fixed scenes)
-                    dets = [d if d.track_id is not None else d.with_track(i) for i, d in enumerate(dets)]
-                if self.prepare is not None:
-                    self.prepare(frame, dets)
+                tracked = self.track(frame)
             except Exception as e:  # a detector failure must not stop the loop
                 self.errors.drop("detector", repr(e))
                 continue
             self.rate.tick()
             with self._cv:
-                self._result = (frame, dets)
+                self._result = tracked
 
     def close(self) -> None:
         """Stop the thread (after the current detection)."""
@@ -223,56 +222,51 @@ class AsyncRecorder:
 class LiveLoop:
     """The live pipeline over one :class:`~gazeintent.sources.GazeSource`.
 
-    Every part but the source is optional, so the loop can run as a recorder (no detector), as
-    an intent monitor (no gesture/robot), or fully. ``classifier`` is a
-    :class:`gazeintent.intent.GazeEMD` (or anything with its ``update``); ``confirmer`` a
-    :class:`gazeintent.gesture.GestureConfirmer`; ``executor`` a
+    ``pipeline`` is the per-sample step (:class:`gazeintent.pipeline.Pipeline`: detector,
+    tracker, classifier, gesture); with a detector in it, frames go to a detection worker thread.
+    Without a pipeline the loop only records. ``executor`` is a
     :class:`gazeintent.robot.PickExecutor`; ``link`` a robot link used to publish selections
     when there is no executor; ``recorder`` a :class:`gazeintent.recording.BagWriter`.
+    ``on_selection`` / ``on_pick`` are called (from the loop's and the executor's thread) the
+    moment a selection is confirmed / a pick has ended, so a caller can show them at once.
     """
 
     def __init__(
         self,
         source: GazeSource,
-        detector: DetectFn | None = None,
-        tracker: Tracker | None = None,
-        classifier: Any | None = None,
-        confirmer: Any | None = None,
+        pipeline: Pipeline | None = None,
         executor: Any | None = None,
         link: Any | None = None,
         recorder: Any | None = None,
+        on_selection: Callable[[Selection], None] | None = None,
+        on_pick: Callable[[Any], None] | None = None,
     ) -> None:
         self.source = source
-        self.classifier = classifier
-        self.confirmer = confirmer
+        self.pipeline = pipeline
         self.executor = executor
         self.link = link
+        self.on_selection = on_selection
+        self.on_pick = on_pick
         self.errors = DropCounter(log)
-        # GazeEMD-like classifiers expose their hypothesis cache: the worker fills it off the gaze path
-        cache = getattr(classifier, "cache", None)
-        self._cache_lock = threading.Lock()
-        self._precompute = cache is not None and callable(getattr(cache, "get", None))
-        prepare = self._prepare_hypotheses if self._precompute else None
-        self.worker = (DetectionWorker(detector, tracker, self.errors, prepare)
-                       if detector is not None else None)
+        self.worker = (DetectionWorker(pipeline.track, self.errors)
+                       if pipeline is not None and pipeline.detector is not None else None)
         self.recorder = AsyncRecorder(recorder) if recorder is not None else None
-        self.detections: list[Detection] = []
-        self.decision: Decision | None = None
         self.selections: list[Selection] = []
         self.picks: list[Any] = []
-        self._pending_eye: list[EyeEvent] = []
-        self._new_frame: Frame | None = None
         self._gaze_rate = RateMeter()
         self._frame_rate = RateMeter()
         self._latency: deque[float] = deque(maxlen=2000)
         self._closed = False
 
-    def _prepare_hypotheses(self, frame: Frame, dets: list[Detection]) -> None:
-        """Worker thread: compute (or reuse) each box's hypothetic gaze in the classifier's cache."""
-        cache = self.classifier.cache  # type: ignore[union-attr]
-        for d in dets:
-            with self._cache_lock:
-                cache.get(d.track_id, d, frame.image)
+    @property
+    def detections(self) -> list[Detection]:
+        """The objects in force."""
+        return list(self.pipeline.objects) if self.pipeline is not None else []
+
+    @property
+    def decision(self) -> Decision | None:
+        """The latest decision."""
+        return self.pipeline.decision if self.pipeline is not None else None
 
     # -- one item ---------------------------------------------------------------------
     def step(self, item: GazeSample | Frame | EyeEvent, received: float | None = None) -> list[Selection]:
@@ -289,74 +283,60 @@ class LiveLoop:
             if self.worker is not None:
                 self.worker.submit(item)
             return []
-        if isinstance(item, EyeEvent):
-            self._pending_eye.append(item)
-            return self._confirm("update_eye", item)
-        self._gaze_rate.tick()
-        out: list[Selection] = []
-        if self.classifier is not None:
-            try:
-                frame, self._new_frame = self._new_frame, None
-                dets = self.detections if frame is not None else None
-                eye, self._pending_eye = self._pending_eye, []
-                if self._precompute:  # hypotheses are in the cache already: no image work here
-                    with self._cache_lock:
-                        self.decision = self.classifier.update(None, dets, [item], eye_events=eye or None)
-                else:
-                    self.decision = self.classifier.update(frame, dets, [item], eye_events=eye or None)
-            except Exception as e:
-                self.errors.drop("classifier", repr(e))
-                self.decision = None
-            if self.decision is not None:
-                self._latency.append(time.perf_counter() - received)
-                if self.recorder is not None:
-                    self.recorder.write(self.decision)
-                out += self._confirm("update_decision", self.decision)
-        else:
-            self._pending_eye = []
-        out += self._confirm("update_gaze", item)
-        return out
+        if isinstance(item, GazeSample):
+            self._gaze_rate.tick()
+        if self.pipeline is None:
+            return []
+        step = self.pipeline.feed(item)
+        if step.error is not None:
+            self.errors.drop(step.error.split(":", 1)[0], step.error)
+        if step.decision is not None:
+            self._latency.append(time.perf_counter() - received)
+            if self.recorder is not None:
+                self.recorder.write(step.decision)
+        for sel in step.selections:
+            self._selected(sel)
+        return list(step.selections)
 
     def _take_detections(self) -> None:
-        if self.worker is None:
+        if self.worker is None or self.pipeline is None:
             return
-        res = self.worker.take()
-        if res is None:
+        tracked = self.worker.take()
+        if tracked is None:
             return
-        frame, dets = res
-        self._new_frame, self.detections = frame, dets
+        self.pipeline.feed(tracked)
         if self.recorder is not None:
             from gazeintent.recording import Detections
 
-            self.recorder.write(Detections(frame.timestamp, frame.index, tuple(dets)))
-
-    def _confirm(self, method: str, arg: Any) -> list[Selection]:
-        if self.confirmer is None:
-            return []
-        try:
-            sels = list(getattr(self.confirmer, method)(arg))
-        except Exception as e:
-            self.errors.drop("gesture", repr(e))
-            return []
-        for s in sels:
-            self._selected(s)
-        return sels
+            self.recorder.write(Detections(tracked.frame.timestamp, tracked.frame.index, tracked.objects))
 
     def _selected(self, sel: Selection) -> None:
         """A confirmed selection: record it and hand it to the robot (never blocks)."""
         self.selections.append(sel)
         log.info("selected track %d (%s) at %.3f", sel.track_id, sel.label, sel.timestamp)
+        if self.on_selection is not None:
+            self.on_selection(sel)
         if self.recorder is not None:
             self.recorder.write(sel)
-        det = next((d for d in self.detections if d.track_id == sel.track_id), None)
+        det = self.pipeline.object(sel.track_id) if self.pipeline is not None else None
         try:
             if self.executor is not None:
                 fut = self.executor.submit(sel, det)
-                fut.add_done_callback(lambda f: self.picks.append(f.result()))
+                fut.add_done_callback(self._pick_done)
             elif self.link is not None:
                 self.link.publish_selection(sel, det)
         except Exception as e:
             self.errors.drop("robot", repr(e))
+
+    def _pick_done(self, fut: Any) -> None:
+        try:
+            result = fut.result()
+        except Exception as e:
+            self.errors.drop("robot", repr(e))
+            return
+        self.picks.append(result)
+        if self.on_pick is not None:
+            self.on_pick(result)
 
     # -- the loop ---------------------------------------------------------------------
     def status(self) -> LiveStatus:
@@ -370,8 +350,6 @@ class LiveLoop:
         else:
             target = f"{d.label or ''}#{d.target}"
         errors = self.errors.snapshot()
-        if self.worker is not None and self.worker.skipped:
-            errors["frames_skipped_by_detector"] = self.worker.skipped
         if self.recorder is not None and self.recorder.dropped:
             errors["recorder_dropped"] = self.recorder.dropped
         return LiveStatus(
@@ -569,7 +547,8 @@ def main(args: argparse.Namespace) -> int:
 
     from gazeintent.gesture import PUPIL_BLINK_EVENT_PADDING, GestureConfig, GestureConfirmer
 
-    console = Console(stderr=True)
+    # soft_wrap: piped output is not hard-wrapped at rich's 80-column default.
+    console = Console(stderr=True, soft_wrap=True)
     kind, rest = args.source[0], args.source[1:]
     standin = scene = None
     try:
@@ -603,18 +582,18 @@ def main(args: argparse.Namespace) -> int:
     executor: Any = None
     try:
         detector = _detector(args, scene)
-        classifier = tracker = None
+        pipeline = None
         if detector is not None:
-            from gazeintent.detection.tracking import IoUTracker
             from gazeintent.intent import GazeEMD
 
             _check_classifier(lambda: GazeEMD(measure=args.measure))
-            tracker = IoUTracker() if args.detector != "scene" else None
-            classifier = GazeEMD(measure=args.measure)
-        gesture_source = args.gesture or _default_gesture(source)
-        padding = PUPIL_BLINK_EVENT_PADDING if gesture_source == "blinks" and kind in ("pupil", "sim") else 0.0
-        confirmer = GestureConfirmer(GestureConfig(source=gesture_source, event_padding=padding,  # type: ignore[arg-type]
-                                                   on_backwards="skip"))
+            gesture_source = args.gesture or _default_gesture(source)
+            padding = PUPIL_BLINK_EVENT_PADDING if gesture_source == "blinks" and kind in ("pupil", "sim") else 0.0
+            confirmer = GestureConfirmer(GestureConfig(source=gesture_source, event_padding=padding,  # type: ignore[arg-type]
+                                                       on_backwards="skip"))
+            # The sim's scene boxes carry their object ids already; a real detector's boxes are tracked.
+            pipeline = Pipeline(GazeEMD(measure=args.measure), confirmer, detector=detector,
+                                track=args.detector != "scene", errors="count")
         if args.picks is not None:
             from gazeintent.robot import PickExecutor, load_pick_config, make_link
 
@@ -640,7 +619,16 @@ def main(args: argparse.Namespace) -> int:
         console.print(f"[red]cannot start: {e}[/red]")
         return 2
 
-    loop = LiveLoop(source, detector, tracker, classifier, confirmer, executor, link, writer)
+    def show_selection(s: Selection) -> None:
+        console.print(Text(f"selected {s.label} (track {s.track_id}) at {s.timestamp:.3f}, "
+                           f"eyes closed {s.closure_end - s.closure_start:.2f} s"))
+
+    def show_pick(p: Any) -> None:
+        status = getattr(p, "status", "?")
+        console.print(Text(f"pick {getattr(p, 'label', '?')}: {getattr(status, 'value', status)} — "
+                           f"{getattr(p, 'reason', '')}"))
+
+    loop = LiveLoop(source, pipeline, executor, link, writer, on_selection=show_selection, on_pick=show_pick)
     try:
         with Live(Text("starting…"), console=console, refresh_per_second=4, transient=False) as live:
             final = loop.run(duration=args.duration, on_status=lambda s: live.update(Text(s.line())))
@@ -650,12 +638,7 @@ def main(args: argparse.Namespace) -> int:
         loop.close()
         if standin is not None:
             standin.stop()
-    for s in loop.selections:
-        console.print(f"selected {s.label} (track {s.track_id}) at {s.timestamp:.3f}, "
-                      f"eyes closed {s.closure_end - s.closure_start:.2f} s")
-    for p in loop.picks:
-        status = getattr(p, "status", "?")
-        console.print(f"pick {getattr(p, 'label', '?')}: {getattr(status, 'value', status)} — {getattr(p, 'reason', '')}")
+    console.print(Text(f"{len(loop.selections)} selection(s), {len(loop.picks)} pick(s)"))
     if args.record is not None:
         console.print(f"session recorded to {args.record}")
     return 0

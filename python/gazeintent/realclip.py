@@ -29,7 +29,8 @@ from tqdm import tqdm
 
 from gazeintent.data_paths import shared_data_dir
 from gazeintent.intent import GazeEMD
-from gazeintent.types import Detection, GazeSample
+from gazeintent.pipeline import Pipeline, TrackedFrame
+from gazeintent.types import Detection, Frame, GazeSample
 
 __all__ = ["CLIP", "load_boxes", "evaluate", "README_ON_FRAMES"]
 
@@ -119,17 +120,17 @@ def evaluate(out: Path | None = None, progress: bool = True, classifier: GazeEMD
     dist = np.full(n, math.inf)
     on = np.zeros(n, bool)
     inside = np.zeros(n, bool)
+    pipe = Pipeline(clf)  # the same per-sample step as the live loop
     last_f = -1
     for i in tqdm(range(n), desc="real Neon clip", disable=not progress, unit="sample"):
         f = int(frame_of[i])
-        new = f != last_f and f in boxes
-        dets = None
-        if new:
-            b = boxes[f]
-            dets = [Detection(*b, label="cell phone", score=1.0, class_id=67, track_id=1)]
+        if f != last_f and f in boxes:
+            det = Detection(*boxes[f], label="cell phone", score=1.0, class_id=67, track_id=1)
+            pipe.feed(TrackedFrame(Frame((ft[f] - t0) * 1e-9, f, frames[f]), (det,)))
             last_f = f
         s = GazeSample((gt[i] - t0) * 1e-9, float(gx[i]), float(gy[i]), 1.0 if worn[i] == 255 else 0.0)
-        dec = clf.update(frames[f] if new else None, dets, (s,))
+        dec = pipe.feed(s).decision
+        assert dec is not None
         dist[i] = dec.distances.get(1, math.inf)
         on[i] = dec.target == 1
         b = boxes.get(f)

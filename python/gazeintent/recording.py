@@ -425,42 +425,36 @@ class RerunResult:
 
 
 def rerun(items: Iterator[BagItem] | list[BagItem], classifier: Any, confirmer: Any | None = None) -> RerunResult:
-    """Recompute decisions (and gesture selections) from a recorded session.
+    """Recompute decisions (and gesture selections) from a recorded session through the same
+    per-sample step as the live loop (:class:`gazeintent.pipeline.Pipeline`).
 
-    Mirrors the live loop step by step: recorded boxes take effect at the same gaze sample as
-    live (the loop records a box set right before the decision that first uses it), together
-    with the frame they were detected on, so only the frames' JPEG compression separates a rerun
-    with the same settings from the live run. Raises ``ValueError`` if the bag has boxes but not
-    their frames (recorded with ``--no-frames-in-bag``).
+    Recorded boxes take effect at the same gaze sample as live (the loop records a box set right
+    before the decision that first uses it), together with the frame they were detected on, so
+    only the frames' compression separates a rerun with the same settings from the live run.
+    Raises ``ValueError`` if the bag has boxes but not their frames (recorded with
+    ``--no-frames-in-bag``).
     """
-    frames: dict[int, np.ndarray] = {}
-    pending: tuple[np.ndarray, list[Detection]] | None = None
-    eye: list[EyeEvent] = []
+    from gazeintent.pipeline import Pipeline, TrackedFrame
+
+    pipe = Pipeline(classifier, confirmer)
+    frames: dict[int, Frame] = {}
     out = RerunResult([], [], [], [])
     for it in items:
         if isinstance(it, Frame):
-            frames[it.index] = it.image
+            frames[it.index] = it
             for old in [k for k in frames if k < it.index - 64]:
                 del frames[old]
         elif isinstance(it, Detections):
-            image = frames.get(it.frame_index)
-            if image is None:
+            frame = frames.get(it.frame_index)
+            if frame is None:
                 raise ValueError(f"boxes of frame {it.frame_index} but not the frame itself: re-running needs "
                                  "the world images in the bag (recorded without --no-frames-in-bag)")
-            pending = (image, list(it.detections))
-        elif isinstance(it, EyeEvent):
-            eye.append(it)
-            if confirmer is not None:
-                out.selections += confirmer.update_eye(it)
-        elif isinstance(it, GazeSample):
-            frame, dets = (pending if pending is not None else (None, None))
-            pending = None
-            d = classifier.update(frame, dets, [it], eye_events=eye or None)
-            eye = []
-            out.decisions.append(d)
-            if confirmer is not None:
-                out.selections += confirmer.update_decision(d)
-                out.selections += confirmer.update_gaze(it)
+            pipe.feed(TrackedFrame(frame, tuple(it.detections)))
+        elif isinstance(it, (EyeEvent, GazeSample)):
+            step = pipe.feed(it)
+            if step.decision is not None:
+                out.decisions.append(step.decision)
+            out.selections += step.selections
         elif isinstance(it, Decision):
             out.recorded_decisions.append(it)
         elif isinstance(it, Selection):

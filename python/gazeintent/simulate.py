@@ -33,8 +33,9 @@ Core's narrow and wide lenses); :func:`camera` returns it (the fixation baseline
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import cv2
 import numpy as np
@@ -42,7 +43,10 @@ import numpy.typing as npt
 
 from gazeintent.camera import CameraIntrinsics
 from gazeintent.scene import HEIGHT, WIDTH, Scene, SceneObject
-from gazeintent.types import Detection, EyeEvent, EyeEventKind, GazeSample
+from gazeintent.types import Detection, EyeEvent, EyeEventKind, Frame, GazeSample
+
+if TYPE_CHECKING:
+    from gazeintent.pipeline import TrackedFrame
 
 __all__ = [
     "GAZE_HZ",
@@ -166,6 +170,26 @@ class Recording:
         for oid, (x0, y0, x1, y1) in self.boxes[f].items():
             out.append(Detection(x0, y0, x1, y1, self.scene.by_id(oid).label, 1.0, -1, oid))
         return out
+
+    def items(self) -> Iterator[TrackedFrame | EyeEvent | GazeSample]:
+        """The recording as the pipeline's input, in time order: each world frame with its
+        jittered boxes (a :class:`~gazeintent.pipeline.TrackedFrame` at the first gaze sample of
+        that frame), the eye events up to each sample, then the sample itself (NaN coordinates
+        for tracking loss, as measured)."""
+        from gazeintent.pipeline import TrackedFrame
+
+        ev, ev_i, last_f = self.eye_events, 0, -1
+        image = self.scene.image
+        for i in range(len(self.t)):
+            f = self.frame_index(i)
+            if f != last_f:
+                last_f = f
+                yield TrackedFrame(Frame(float(self.frame_t[f]), f, image), tuple(self.detections(f)))
+            t = float(self.t[i])
+            while ev_i < len(ev) and ev[ev_i].timestamp <= t:
+                yield ev[ev_i]
+                ev_i += 1
+            yield GazeSample(t, float(self.x[i]), float(self.y[i]), float(self.confidence[i]))
 
     def inside_box(self, i: int) -> bool:
         """Whether sample ``i``'s measured gaze lies inside its attended object's box (this

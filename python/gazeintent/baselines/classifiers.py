@@ -24,7 +24,7 @@ from gazeintent.baselines.hitscan import HitScanClassifier
 from gazeintent.baselines.fixation import Fixation, FixationParams, OnlineFixationDetector
 from gazeintent.camera import CameraIntrinsics
 from gazeintent.baselines._common import GazeInput, as_samples, box_containing, label_of, track_ids
-from gazeintent.types import Decision, Detection, Frame
+from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample
 
 __all__ = ["FixationClassifier", "OfflineFixationClassifier", "HitScanClassifier"]
 
@@ -46,6 +46,7 @@ class FixationClassifier:
         """``camera``: intrinsics of the world camera the gaze pixels refer to (for the angles)."""
         self.detector = OnlineFixationDetector(camera, params)
         self._last_t = -math.inf
+        self._detections: list[Detection] = []
         self.completed: list[Fixation] = []  # fixations finished so far (for inspection/plots)
 
     @property
@@ -53,20 +54,28 @@ class FixationClassifier:
         """The fixation in progress after the last update, or None."""
         return self.detector.current
 
-    def update(self, frame: Frame | None, detections: Sequence[Detection], gaze: GazeInput) -> Decision:
-        """Feed the frame's boxes and the gaze since the last frame; returns this frame's Decision.
+    def update(self, frame: Frame | None, detections: Sequence[Detection] | None, gaze: GazeInput,
+               *, eye_events: Sequence[EyeEvent] | None = None) -> Decision:
+        """Feed the objects in force (None: the previous call's) and the gaze since the last call;
+        returns the Decision at the newest sample.
 
-        Decision.timestamp is the frame's timestamp, or the newest gaze sample's when ``frame`` is
-        None (then the previous timestamp when there is no gaze either).
+        Samples with NaN/inf coordinates count as lost (confidence 0), as Pupil's detector treats
+        low-confidence samples. ``eye_events`` is accepted for the pipeline's surface and not used.
+        Decision.timestamp is the newest gaze sample's, else the frame's, else the previous one.
         """
+        if detections is None:
+            detections = self._detections
+        self._detections = list(detections)
         ids = track_ids(detections)
-        for g in as_samples(gaze):
+        samples = as_samples(gaze)
+        for g in samples:
+            if not (math.isfinite(g.x) and math.isfinite(g.y)):
+                g = GazeSample(g.timestamp, g.x, g.y, 0.0)
             self.completed.extend(self.detector.update(g))
             self._last_t = g.timestamp
-        t = frame.timestamp if frame is not None else self._last_t
+        t = samples[-1].timestamp if samples else (frame.timestamp if frame is not None else self._last_t)
         fix = self.detector.current
         return fixation_decision(t, fix, detections, ids, self.method)
-
 
 
 class OfflineFixationClassifier:
@@ -88,6 +97,7 @@ class OfflineFixationClassifier:
             raise ValueError("fixations must be in time order")
         self._starts = starts
         self._last_t = -math.inf
+        self._detections: list[Detection] = []
 
     def fixation_at(self, t: float) -> Fixation | None:
         """The fixation covering time ``t``, or None."""
@@ -96,12 +106,18 @@ class OfflineFixationClassifier:
             return self.fixations[i]
         return None
 
-    def update(self, frame: Frame | None, detections: Sequence[Detection], gaze: GazeInput) -> Decision:
-        """This frame's Decision from the precomputed fixations (the gaze only supplies the time)."""
+    def update(self, frame: Frame | None, detections: Sequence[Detection] | None, gaze: GazeInput,
+               *, eye_events: Sequence[EyeEvent] | None = None) -> Decision:
+        """The Decision at the newest gaze sample from the precomputed fixations (the gaze only
+        supplies the time; ``detections`` None keeps the previous call's objects)."""
+        if detections is None:
+            detections = self._detections
+        self._detections = list(detections)
         ids = track_ids(detections)
-        for g in as_samples(gaze):
+        samples = as_samples(gaze)
+        for g in samples:
             self._last_t = max(self._last_t, g.timestamp)
-        t = frame.timestamp if frame is not None else self._last_t
+        t = samples[-1].timestamp if samples else (frame.timestamp if frame is not None else self._last_t)
         fix = self.fixation_at(t)
         return fixation_decision(t, fix, detections, ids, self.method)
 

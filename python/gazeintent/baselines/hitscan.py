@@ -14,7 +14,7 @@ import math
 from collections.abc import Sequence
 
 from gazeintent.baselines._common import GazeInput, as_samples, label_of, track_ids
-from gazeintent.types import Decision, Detection, Frame
+from gazeintent.types import Decision, Detection, EyeEvent, Frame
 
 __all__ = ["HitScanClassifier"]
 
@@ -42,19 +42,27 @@ class HitScanClassifier:
         self.min_confidence = float(min_confidence)
         self.runs: dict[int, int] = {}
         self._last_t = -math.inf
+        self._detections: list[Detection] = []
 
     def reset(self) -> None:
         """Forget all runs."""
         self.runs.clear()
         self._last_t = -math.inf
 
-    def update(self, frame: Frame | None, detections: Sequence[Detection], gaze: GazeInput) -> Decision:
-        """Count the new gaze samples against this frame's boxes; returns this frame's Decision.
+    def update(self, frame: Frame | None, detections: Sequence[Detection] | None, gaze: GazeInput,
+               *, eye_events: Sequence[EyeEvent] | None = None) -> Decision:
+        """Count the new gaze samples against the objects; returns the Decision at the newest sample.
 
-        ``gaze``: a GazeSample, a sequence of them (those since the previous frame) or None.
-        Timestamps going backwards raise ValueError. Decision.timestamp is the frame's, or the
-        newest gaze sample's when ``frame`` is None.
+        ``detections``: the objects in force (None: the previous call's objects). ``gaze``: a
+        GazeSample, a sequence of them (those since the previous call) or None. ``eye_events``
+        is accepted for the pipeline's surface and not used (low-confidence samples already
+        neither hit nor break a run). Samples with NaN/inf coordinates count as lost. Timestamps
+        going backwards raise ValueError. Decision.timestamp is the newest gaze sample's, else
+        the frame's, else the previous one.
         """
+        if detections is None:
+            detections = self._detections
+        self._detections = list(detections)
         ids = track_ids(detections)
         self.runs = {tid: self.runs.get(tid, 0) for tid in ids}
         for g in as_samples(gaze):
@@ -66,12 +74,13 @@ class HitScanClassifier:
             if math.isnan(g.confidence) or g.confidence < self.min_confidence:
                 continue
             if not (math.isfinite(g.x) and math.isfinite(g.y)):
-                raise ValueError(f"gaze sample at t={g.timestamp} has NaN/inf coordinates")
+                continue  # tracking loss: no evidence either way
             for d, tid in zip(detections, ids):
                 self.runs[tid] = self.runs[tid] + 1 if d.contains(g.x, g.y) else 0
         hits = [(self.runs[tid], -d.area, tid) for d, tid in zip(detections, ids) if self.runs[tid] >= self.run_length]
         target = max(hits)[2] if hits else None
         distances = {tid: (0.0 if self.runs[tid] >= self.run_length else math.inf) for tid in ids}
-        t = frame.timestamp if frame is not None else self._last_t
+        samples = as_samples(gaze)
+        t = samples[-1].timestamp if samples else (frame.timestamp if frame is not None else self._last_t)
         return Decision(timestamp=t, target=target, distances=distances, method=self.method,
                         label=label_of(target, detections, ids))

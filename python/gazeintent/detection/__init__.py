@@ -6,7 +6,8 @@
 * :func:`convert_darknet` — darknet cfg + weights → ONNX (``gazeintent convert-darknet``).
 * :func:`ensure_default_model` / :func:`load_default_detector` — the default COCO YOLOv3-tiny
   (``gazeintent fetch-model``).
-* :class:`IoUTracker` — stable track ids across frames.
+* :class:`ObjectTracker` — one id per physical object across frames (ByteTrack-style), and
+  :func:`merge_duplicates` for nested boxes of one class.
 * ``from_detection2d_array`` / ``from_yolo_detection_array`` / ``from_darknet_bounding_boxes`` —
   detector topics (vision_msgs, yolo_ros, darknet_ros) → detections.
 """
@@ -29,14 +30,16 @@ from gazeintent.detection.ros_adapters import (
     from_detector_message,
     from_yolo_detection_array,
 )
-from gazeintent.detection.tracking import IoUTracker
+from gazeintent.detection.tracking import ObjectTracker, TrackerConfig, merge_duplicates
 from gazeintent.detection.yolo import ModelKindError, YoloOnnx
 
 __all__ = [
     "COCO_NAMES",
     "DarknetError",
     "Detector",
-    "IoUTracker",
+    "ObjectTracker",
+    "TrackerConfig",
+    "merge_duplicates",
     "ModelKindError",
     "ModelUnavailableError",
     "WeightsSizeError",
