@@ -1,75 +1,143 @@
-"""IoUTracker: stable ids for moving boxes, class separation, short memory, new ids after expiry."""
+"""ObjectTracker: one id per physical object through what a real detector does (nested duplicate
+boxes, size jumps, misses of a second, misclassified frames, one-frame false boxes)."""
 
 from __future__ import annotations
 
+import json
+import math
+
+import cv2
 import pytest
 
-from gazeintent.detection import IoUTracker
+from gazeintent.detection import ObjectTracker, TrackerConfig, merge_duplicates
 from gazeintent.types import Detection
 
-
-def _box(x: float, y: float, label: str = "cup", cid: int = 41, w: float = 50, h: float = 80) -> Detection:
-    return Detection(x, y, x + w, y + h, label=label, score=0.9, class_id=cid)
+PERIOD = 1 / 30
 
 
-def test_two_moving_objects_keep_their_ids() -> None:
-    tr = IoUTracker(min_iou=0.3, max_age=2)
-    ids = []
-    for t in range(20):
-        # a cup moving right, a bottle moving down; the order of the detections changes every frame
-        dets = [_box(100 + 5 * t, 100), _box(300, 50 + 4 * t, "bottle", 39)]
-        out = tr.update(dets[::-1] if t % 2 else dets)
-        ids.append({d.label: d.track_id for d in out})
-    assert len({i["cup"] for i in ids}) == 1 and len({i["bottle"] for i in ids}) == 1
-    assert ids[0]["cup"] != ids[0]["bottle"]
+def box(cx: float, cy: float, w: float = 40, h: float = 40, label: str = "cup", score: float = 0.9) -> Detection:
+    return Detection(cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2, label, score)
 
 
-def test_returned_order_and_fields_are_preserved() -> None:
-    tr = IoUTracker()
-    dets = [_box(0, 0), _box(200, 0, "bottle", 39)]
-    out = tr.update(dets)
-    assert [(d.label, d.x0, d.score) for d in out] == [(d.label, d.x0, d.score) for d in dets]
-    assert all(d.track_id is not None for d in out)
+def run(tracker: ObjectTracker, frames: list[list[Detection]], t0: float = 0.0) -> list[list[Detection]]:
+    return [tracker.update(dets, t0 + i * PERIOD) for i, dets in enumerate(frames)]
+
+
+def test_two_moving_objects_keep_their_ids_and_confirmation_needs_two_hits() -> None:
+    tr = ObjectTracker()
+    frames = [[box(100 + 3 * i, 100), box(300 - 3 * i, 120, label="bottle")] for i in range(20)]
+    out = run(tr, frames)
+    assert out[0] == []  # tentative after one box: a one-frame false box never reaches the classifier
+    ids = {(d.label, d.track_id) for objs in out[1:] for d in objs}
+    assert len(ids) == 2 and {lab for lab, _ in ids} == {"cup", "bottle"}
+    # the filtered box follows the motion (within the detector's step)
+    cup = next(d for d in out[-1] if d.label == "cup")
+    assert abs(cup.center[0] - (100 + 3 * 19)) < 6
+
+
+def test_a_miss_of_one_second_keeps_the_id_and_the_box_then_expires() -> None:
+    tr = ObjectTracker(TrackerConfig(max_lost=2.0))
+    frames = [[box(200, 200)]] * 5 + [[]] * 31 + [[box(202, 201, score=0.3)]] * 3  # low-score box after the miss
+    out = run(tr, frames)
+    tid = out[4][0].track_id
+    assert all(len(o) == 1 and o[0].track_id == tid for o in out[4:])  # held through the 1.03 s miss
+    assert out[20][0].center == pytest.approx((200, 200), abs=2)
+    # past max_lost the track is gone, and a new object gets a new id
+    out2 = run(tr, [[]] * 70 + [[box(200, 200)]] * 2, t0=len(frames) * PERIOD)
+    assert out2[69] == [] and out2[-1][0].track_id != tid
+
+
+def test_nested_box_size_jumps_and_misclassified_frames_keep_one_id_and_label() -> None:
+    tr = ObjectTracker()
+    outer, inner = box(500, 500, 200, 400, "cell phone", 0.8), box(505, 520, 110, 270, "cell phone", 0.7)
+    frames = []
+    for i in range(60):
+        frames.append([inner] if i % 3 == 0 else [outer])  # the better head flips: size jumps 2x
+        if i % 7 == 0:
+            frames[-1] = [box(500, 500, 200, 400, "train", 0.4)]  # the same box, misclassified
+    out = run(tr, frames)
+    ids = {d.track_id for o in out for d in o}
+    labels = {d.label for o in out[2:] for d in o}
+    assert len(ids) == 1 and labels == {"cell phone"}
+
+
+def test_low_score_boxes_never_open_tracks() -> None:
+    tr = ObjectTracker()
+    out = run(tr, [[box(100, 100, score=0.3)]] * 10)
+    assert all(o == [] for o in out) and tr.tracks == []
 
 
 def test_overlapping_objects_of_different_classes_do_not_swap() -> None:
-    tr = IoUTracker(min_iou=0.1)
-    a = tr.update([_box(100, 100, "cup", 41)])[0].track_id
-    # next frame: a bottle exactly where the cup was, the cup moved slightly
-    out = tr.update([_box(100, 100, "bottle", 39), _box(110, 100, "cup", 41)])
-    by_label = {d.label: d.track_id for d in out}
-    assert by_label["cup"] == a and by_label["bottle"] != a
+    tr = ObjectTracker()
+    person = box(200, 200, 200, 300, "person")
+    frames = [[person, box(200 + 4 * i, 250, 40, 50, "cup")] for i in range(20)]
+    out = run(tr, frames)
+    by_label: dict[str, set[int]] = {}
+    for o in out:
+        for d in o:
+            by_label.setdefault(d.label, set()).add(d.track_id)  # type: ignore[arg-type]
+    assert len(by_label["person"]) == 1 and len(by_label["cup"]) == 1
+    assert by_label["person"] != by_label["cup"]
 
 
-def test_missed_frames_within_max_age_keep_the_id_then_expire() -> None:
-    tr = IoUTracker(min_iou=0.3, max_age=3)
-    first = tr.update([_box(100, 100)])[0].track_id
-    for _ in range(3):
-        tr.update([])  # missed 3 frames: still remembered
-    assert tr.update([_box(102, 100)])[0].track_id == first
-    for _ in range(4):
-        tr.update([])  # missed 4 > max_age frames: forgotten
-    again = tr.update([_box(102, 100)])[0].track_id
-    assert again != first and again > first  # ids are never reused
-
-
-def test_greedy_matching_prefers_highest_iou() -> None:
-    tr = IoUTracker(min_iou=0.2)
-    left, right = (d.track_id for d in tr.update([_box(100, 100), _box(140, 100)]))
-    # both new boxes overlap both tracks; the one at 138 belongs to the right track
-    out = tr.update([_box(138, 100), _box(103, 100)])
-    assert [d.track_id for d in out] == [right, left]
-
-
-def test_labels_without_class_ids_are_matched_by_label() -> None:
-    tr = IoUTracker()
-    a = tr.update([_box(0, 0, "mug", -1)])[0].track_id
-    out = tr.update([_box(2, 0, "mug", -1), _box(2, 0, "plate", -1)])
-    assert out[0].track_id == a and out[1].track_id != a
+def test_predict_carries_boxes_between_detector_runs_and_timestamps_must_not_go_back() -> None:
+    tr = ObjectTracker()
+    run(tr, [[box(100 + 6 * i, 100)] for i in range(6)])
+    before = tr.predict(6 * PERIOD)[0]
+    assert before.center[0] > 100 + 6 * 5  # moved on with its velocity
+    with pytest.raises(ValueError, match="backwards"):
+        tr.update([], 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        tr.update([], math.nan)
 
 
 def test_bad_parameters() -> None:
-    with pytest.raises(ValueError, match="min_iou"):
-        IoUTracker(min_iou=0)
-    with pytest.raises(ValueError, match="max_age"):
-        IoUTracker(max_age=-1)
+    with pytest.raises(ValueError, match="min_hits"):
+        TrackerConfig(min_hits=0)
+    with pytest.raises(ValueError, match="high_score"):
+        TrackerConfig(high_score=0)
+    with pytest.raises(ValueError, match="max_lost"):
+        TrackerConfig(max_lost=-1)
+    with pytest.raises(ValueError, match="cover"):
+        merge_duplicates([], cover=0)
+
+
+def test_merge_duplicates_takes_the_union_of_nested_boxes_of_one_class() -> None:
+    a = Detection(0, 0, 100, 100, "cup", 0.9)
+    b = Detection(10, 10, 120, 90, "cup", 0.8)  # 8/9 of it inside a: the same object
+    c = Detection(10, 10, 90, 90, "cat", 0.7)  # another class: kept
+    d = Detection(200, 0, 300, 100, "cup", 0.5)  # elsewhere: kept
+    merged = merge_duplicates([b, a, c, d])
+    assert merged == [Detection(0, 0, 120, 100, "cup", 0.9), c, d]
+
+
+def test_real_detector_boxes_on_the_neon_clip_give_one_phone_id(shared_data) -> None:
+    """The real YOLOv3-tiny output on the whole Neon clip, three times in a row (as a looped
+    stream): the phone keeps one id, labelled "cell phone" throughout."""
+    from gazeintent.detection.models import ModelUnavailableError, load_default_detector
+
+    try:
+        detector = load_default_detector()
+    except ModelUnavailableError as e:
+        pytest.skip(f"default detector not installed: {e}")
+    cap = cv2.VideoCapture(str(shared_data / "neon_scene_phone_clip" / "raw" / "Neon Scene Camera v1 ps1.mp4"))
+    results = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        results.append(detector.detect(frame))
+    assert len(results) == 144
+    tr = ObjectTracker()
+    phone_ids, labels, frames_with_object = set(), set(), 0
+    for loop in range(3):
+        for i, dets in enumerate(results):
+            objs = tr.update(merge_duplicates(dets), (loop * len(results) + i) * PERIOD)
+            frames_with_object += bool(objs)
+            for o in objs:
+                phone_ids.add(o.track_id)
+                labels.add(o.label)
+    print(json.dumps({"phone_track_ids": sorted(phone_ids), "labels": sorted(labels),
+                      "frames_with_an_object": frames_with_object, "frames": 3 * len(results)}))
+    assert len(phone_ids) == 1 and labels == {"cell phone"}
+    assert frames_with_object >= 3 * len(results) - 5  # held through every miss after the first hits

@@ -44,7 +44,7 @@ from gazeintent.pipeline import Pipeline, TrackedFrame
 from gazeintent.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
-__all__ = ["LiveLoop", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source", "add_arguments", "main"]
+__all__ = ["LiveLoop", "make_pipeline", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source", "add_arguments", "main"]
 
 log = logging.getLogger(__name__)
 
@@ -517,6 +517,20 @@ def _detector(args: argparse.Namespace, scene: Any) -> DetectFn | None:
     return YoloOnnx(Path(args.detector), classes=args.classes)
 
 
+def make_pipeline(detector: DetectFn | None, measure: str = "emd", gesture: str = "confidence",
+                  event_padding: float = 0.0, track: bool = True) -> Pipeline:
+    """The pipeline ``gazeintent run`` uses: ``detector`` (merged, tracked unless ``track`` is
+    False), GazeEMD with ``measure``'s tuned defaults, the eye gesture from ``gesture``
+    evidence, errors counted rather than raised (a live loop goes on)."""
+    from gazeintent.gesture import GestureConfig, GestureConfirmer
+    from gazeintent.intent import GazeEMD
+
+    confirmer = GestureConfirmer(GestureConfig(source=gesture, event_padding=event_padding,  # type: ignore[arg-type]
+                                               on_backwards="skip"))
+    return Pipeline(GazeEMD(measure=measure), confirmer, detector=detector,  # type: ignore[arg-type]
+                    track=track, errors="count")
+
+
 def _default_gesture(source: GazeSource) -> str:
     """Closed-eye evidence by tracker: Pupil Core — pupil confidence; Neon — eyelid aperture
     when available (live Neon streams it with "Compute eye state" on), else its blink events."""
@@ -545,7 +559,7 @@ def main(args: argparse.Namespace) -> int:
     from rich.live import Live
     from rich.text import Text
 
-    from gazeintent.gesture import PUPIL_BLINK_EVENT_PADDING, GestureConfig, GestureConfirmer
+    from gazeintent.gesture import PUPIL_BLINK_EVENT_PADDING
 
     # soft_wrap: piped output is not hard-wrapped at rich's 80-column default.
     console = Console(stderr=True, soft_wrap=True)
@@ -589,11 +603,9 @@ def main(args: argparse.Namespace) -> int:
             _check_classifier(lambda: GazeEMD(measure=args.measure))
             gesture_source = args.gesture or _default_gesture(source)
             padding = PUPIL_BLINK_EVENT_PADDING if gesture_source == "blinks" and kind in ("pupil", "sim") else 0.0
-            confirmer = GestureConfirmer(GestureConfig(source=gesture_source, event_padding=padding,  # type: ignore[arg-type]
-                                                       on_backwards="skip"))
             # The sim's scene boxes carry their object ids already; a real detector's boxes are tracked.
-            pipeline = Pipeline(GazeEMD(measure=args.measure), confirmer, detector=detector,
-                                track=args.detector != "scene", errors="count")
+            pipeline = make_pipeline(detector, measure=args.measure, gesture=gesture_source,
+                                     event_padding=padding, track=args.detector != "scene")
         if args.picks is not None:
             from gazeintent.robot import PickExecutor, load_pick_config, make_link
 
