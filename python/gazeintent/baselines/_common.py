@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from gazeintent.types import Detection, GazeSample
+import math
 
-__all__ = ["GazeInput", "track_ids", "as_samples", "box_containing", "label_of"]
+from gazeintent.types import Detection, Frame, GazeSample
+
+__all__ = ["GazeInput", "track_ids", "as_samples", "box_containing", "label_of", "ObjectsInForce"]
 
 GazeInput = GazeSample | Sequence[GazeSample] | None
 
@@ -49,3 +51,30 @@ def label_of(target: int | None, detections: Sequence[Detection], ids: Sequence[
     if target is None:
         return None
     return next(d.label for d, tid in zip(detections, ids) if tid == target)
+
+
+class ObjectsInForce:
+    """The pipeline's calling convention shared by the baselines: ``detections=None`` keeps the
+    previous call's objects, and a decision is stamped with the newest gaze sample's time (else
+    the frame's, else the previous time), so decisions stay in time order even when a frame's
+    boxes arrive after later gaze samples."""
+
+    def __init__(self) -> None:
+        self.detections: list[Detection] = []
+        self.ids: list[int] = []
+        self.last_t = -math.inf
+
+    def take(self, detections: Sequence[Detection] | None, gaze: GazeInput) -> list[GazeSample]:
+        """Adopt ``detections`` (unless None) and return the new gaze samples as a list."""
+        if detections is not None:
+            self.detections = list(detections)
+            self.ids = track_ids(self.detections)
+        return as_samples(gaze)
+
+    def stamp(self, frame: Frame | None, samples: Sequence[GazeSample]) -> float:
+        """The decision time for this call."""
+        if samples:
+            self.last_t = max(self.last_t, samples[-1].timestamp)
+        elif frame is not None:
+            self.last_t = max(self.last_t, frame.timestamp)
+        return self.last_t

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from gazeintent.baselines.hitscan import HitScanClassifier
 from gazeintent.baselines.fixation import Fixation, FixationParams, OnlineFixationDetector
 from gazeintent.camera import CameraIntrinsics
-from gazeintent.baselines._common import GazeInput, as_samples, box_containing, label_of, track_ids
+from gazeintent.baselines._common import GazeInput, ObjectsInForce, box_containing, label_of
 from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample
 
 __all__ = ["FixationClassifier", "OfflineFixationClassifier", "HitScanClassifier"]
@@ -45,8 +45,7 @@ class FixationClassifier:
     def __init__(self, camera: CameraIntrinsics, params: FixationParams | None = None) -> None:
         """``camera``: intrinsics of the world camera the gaze pixels refer to (for the angles)."""
         self.detector = OnlineFixationDetector(camera, params)
-        self._last_t = -math.inf
-        self._detections: list[Detection] = []
+        self._objects = ObjectsInForce()
         self.completed: list[Fixation] = []  # fixations finished so far (for inspection/plots)
 
     @property
@@ -63,19 +62,14 @@ class FixationClassifier:
         low-confidence samples. ``eye_events`` is accepted for the pipeline's surface and not used.
         Decision.timestamp is the newest gaze sample's, else the frame's, else the previous one.
         """
-        if detections is None:
-            detections = self._detections
-        self._detections = list(detections)
-        ids = track_ids(detections)
-        samples = as_samples(gaze)
+        samples = self._objects.take(detections, gaze)
         for g in samples:
             if not (math.isfinite(g.x) and math.isfinite(g.y)):
                 g = GazeSample(g.timestamp, g.x, g.y, 0.0)
             self.completed.extend(self.detector.update(g))
-            self._last_t = g.timestamp
-        t = samples[-1].timestamp if samples else (frame.timestamp if frame is not None else self._last_t)
+        t = self._objects.stamp(frame, samples)
         fix = self.detector.current
-        return fixation_decision(t, fix, detections, ids, self.method)
+        return fixation_decision(t, fix, self._objects.detections, self._objects.ids, self.method)
 
 
 class OfflineFixationClassifier:
@@ -96,8 +90,7 @@ class OfflineFixationClassifier:
         if any(b < a for a, b in zip(starts, starts[1:])):
             raise ValueError("fixations must be in time order")
         self._starts = starts
-        self._last_t = -math.inf
-        self._detections: list[Detection] = []
+        self._objects = ObjectsInForce()
 
     def fixation_at(self, t: float) -> Fixation | None:
         """The fixation covering time ``t``, or None."""
@@ -110,16 +103,10 @@ class OfflineFixationClassifier:
                *, eye_events: Sequence[EyeEvent] | None = None) -> Decision:
         """The Decision at the newest gaze sample from the precomputed fixations (the gaze only
         supplies the time; ``detections`` None keeps the previous call's objects)."""
-        if detections is None:
-            detections = self._detections
-        self._detections = list(detections)
-        ids = track_ids(detections)
-        samples = as_samples(gaze)
-        for g in samples:
-            self._last_t = max(self._last_t, g.timestamp)
-        t = samples[-1].timestamp if samples else (frame.timestamp if frame is not None else self._last_t)
+        samples = self._objects.take(detections, gaze)
+        t = self._objects.stamp(frame, samples)
         fix = self.fixation_at(t)
-        return fixation_decision(t, fix, detections, ids, self.method)
+        return fixation_decision(t, fix, self._objects.detections, self._objects.ids, self.method)
 
 
 def fixation_decision(

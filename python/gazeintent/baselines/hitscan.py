@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from gazeintent.baselines._common import GazeInput, as_samples, label_of, track_ids
+from gazeintent.baselines._common import GazeInput, ObjectsInForce, label_of
 from gazeintent.types import Decision, Detection, EyeEvent, Frame
 
 __all__ = ["HitScanClassifier"]
@@ -42,7 +42,7 @@ class HitScanClassifier:
         self.min_confidence = float(min_confidence)
         self.runs: dict[int, int] = {}
         self._last_t = -math.inf
-        self._detections: list[Detection] = []
+        self._objects = ObjectsInForce()
 
     def reset(self) -> None:
         """Forget all runs."""
@@ -60,12 +60,10 @@ class HitScanClassifier:
         going backwards raise ValueError. Decision.timestamp is the newest gaze sample's, else
         the frame's, else the previous one.
         """
-        if detections is None:
-            detections = self._detections
-        self._detections = list(detections)
-        ids = track_ids(detections)
+        samples = self._objects.take(detections, gaze)
+        detections, ids = self._objects.detections, self._objects.ids
         self.runs = {tid: self.runs.get(tid, 0) for tid in ids}
-        for g in as_samples(gaze):
+        for g in samples:
             if not math.isfinite(g.timestamp):
                 raise ValueError(f"gaze timestamp must be finite, got {g.timestamp!r}")
             if g.timestamp < self._last_t:
@@ -80,7 +78,6 @@ class HitScanClassifier:
         hits = [(self.runs[tid], -d.area, tid) for d, tid in zip(detections, ids) if self.runs[tid] >= self.run_length]
         target = max(hits)[2] if hits else None
         distances = {tid: (0.0 if self.runs[tid] >= self.run_length else math.inf) for tid in ids}
-        samples = as_samples(gaze)
-        t = samples[-1].timestamp if samples else (frame.timestamp if frame is not None else self._last_t)
+        t = self._objects.stamp(frame, samples)
         return Decision(timestamp=t, target=target, distances=distances, method=self.method,
                         label=label_of(target, detections, ids))
