@@ -24,6 +24,11 @@ intrinsics. The scoring functions at the bottom (:func:`accuracy`, :func:`cohen_
 :func:`flips_per_second`, :func:`time_to_correct`) are pure functions of per-sample arrays;
 :func:`offset_gaze` injects a constant calibration error in degrees.
 
+The labels follow the *recorded* gaze as a person judges it on the frames; they cannot know a
+calibration error. With the hand boxes and no offset, "gaze inside the box" agrees with them on
+100 % (Neon) and 98.9 % (PI) of the labelled samples, so a fair comparison also scores every
+method on :func:`offset_gaze`-shifted gaze (e.g. 3° right: the in-box rule drops to 93 % / 16 %).
+
 Camera intrinsics: Neon — read from the recording's ``raw/calibration.bin`` (its CRC is checked).
 Pupil Invisible — the recording carries none, so :data:`PI_WORLD_1088x1080` is Pupil Player's
 built-in default for the "PI world v1" camera at (1088, 1080) (``default_intrinsics`` in
