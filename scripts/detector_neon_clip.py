@@ -4,7 +4,7 @@
 Outputs (both are *our detector's* output, not third-party data):
 
 * ``tests/data/neon_phone_boxes.csv`` — per frame every "cell phone" box: frame index, x0, y0,
-  x1, y1 (scene-camera pixels, 1600×1200), score, track id (IoUTracker). Frames without a
+  x1, y1 (scene-camera pixels, 1600×1200), score (the detector's raw boxes, untracked). Frames without a
   phone have no row. The intention-pipeline evaluation on the real clip reads it.
 * ``docs/img/detector_neon_clip.png`` — four frames with all boxes drawn, side by side.
 
@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from gazeintent.detection import IoUTracker, load_default_detector
+from gazeintent.detection import load_default_detector
 from gazeintent.detection.cli import draw_detections
 
 REPO = Path(__file__).resolve().parents[1]
@@ -49,7 +49,6 @@ def main() -> int:
         print(f"error: {video} not found (../shared/data not present?)", file=sys.stderr)
         return 2
     det = load_default_detector(input_size=a.input_size, score_threshold=a.score)
-    tracker = IoUTracker(min_iou=0.3, max_age=5)
     cap = cv2.VideoCapture(str(video))
     n_frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
     rows, shown = [], {}
@@ -58,10 +57,10 @@ def main() -> int:
         ok, frame = cap.read()
         if not ok:
             break
-        dets = tracker.update(det.detect(frame))
+        dets = det.detect(frame)
         phones = [d for d in dets if d.label == "cell phone"]
         frames_with_phone += bool(phones)
-        rows += [[i, f"{d.x0:.1f}", f"{d.y0:.1f}", f"{d.x1:.1f}", f"{d.y1:.1f}", f"{d.score:.4f}", d.track_id] for d in phones]
+        rows += [[i, f"{d.x0:.1f}", f"{d.y0:.1f}", f"{d.x1:.1f}", f"{d.y1:.1f}", f"{d.score:.4f}"] for d in phones]
         if i in a.frames:
             img = draw_detections(frame, dets, thickness=7)
             cv2.rectangle(img, (0, 0), (420, 110), (0, 0, 0), -1)
@@ -73,7 +72,7 @@ def main() -> int:
         w = csv.writer(f)
         f.write(f"# gazeintent YOLOv3-tiny COCO @ {a.input_size}, score > {a.score}, class-wise NMS 0.45; "
                 f"'cell phone' boxes on '{video.name}' (1600x1200 px); written by scripts/detector_neon_clip.py\n")
-        w.writerow(["frame", "x0", "y0", "x1", "y1", "score", "track_id"])
+        w.writerow(["frame", "x0", "y0", "x1", "y1", "score"])
         w.writerows(rows)
     a.png.parent.mkdir(parents=True, exist_ok=True)
     tiles = [shown[k] for k in sorted(shown)]

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from gazeintent._core import *  # noqa: F401,F403  (the kernel API, documented in _core.pyi)
 from gazeintent._core import __version__
+from gazeintent.classifiers import make_classifier
 from gazeintent.gesture import GestureConfig, GestureConfirmer
-from gazeintent.intent import GazeEMD
+from gazeintent.intent import GazeEMD, GazeEMDConfig
+from gazeintent.pipeline import Pipeline, Step, TrackedFrame
 from gazeintent.types import (
     Decision,
     Detection,
@@ -24,6 +26,11 @@ from gazeintent.types import (
 __all__ = [
     "__version__",
     "GazeEMD",
+    "GazeEMDConfig",
+    "Pipeline",
+    "Step",
+    "TrackedFrame",
+    "make_classifier",
     "GestureConfig",
     "GestureConfirmer",
     "Decision",

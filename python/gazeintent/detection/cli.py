@@ -91,7 +91,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--classes", default=None, help="comma-separated class names or ids to keep, e.g. 'cup,bottle,scissors'")
     parser.add_argument("--score", type=float, default=0.25, help="score threshold (objectness × class probability)")
     parser.add_argument("--nms", type=float, default=0.45, help="NMS IoU threshold (within a class)")
-    parser.add_argument("--track", action="store_true", help="assign track ids across the frames of a video")
+    parser.add_argument("--track", action="store_true",
+                        help="track objects across the frames of a video (one id per object; an object is shown once "
+                             "two frames confirmed it)")
     parser.add_argument("--draw", type=Path, default=None, help="folder to write annotated frames into")
     parser.add_argument("--csv", type=Path, default=None, help="write every detection to this CSV file")
 
@@ -108,7 +110,7 @@ def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from gazeintent.detection.models import DEFAULT_INPUT_SIZE, ModelUnavailableError, load_default_detector
-    from gazeintent.detection.tracking import IoUTracker
+    from gazeintent.detection.tracking import ObjectTracker, merge_duplicates
     from gazeintent.detection.yolo import YoloOnnx
 
     kw = dict(score_threshold=args.score, nms_threshold=args.nms, classes=_parse_classes(args.classes), backend=args.backend)
@@ -131,13 +133,13 @@ def main(args: argparse.Namespace) -> int:
         args.draw.mkdir(parents=True, exist_ok=True)
     try:
         for path in args.inputs:
-            tracker = IoUTracker() if args.track else None
+            tracker = ObjectTracker() if args.track else None
             try:
                 frames = iter_frames(path)
                 for i, frame in tqdm(frames, total=_frame_count(path), desc=path.name, unit="frame", disable=None, leave=False):
                     dets = det.detect(frame)
-                    if tracker is not None:
-                        dets = tracker.update(dets)
+                    if tracker is not None:  # as the pipeline does: nested duplicates merged, then tracked
+                        dets = tracker.update(merge_duplicates(dets))
                     for d in dets:
                         tid = "" if d.track_id is None else d.track_id
                         tqdm.write(f"{path}:{i} {d.label} {d.score:.3f} [{d.x0:.0f},{d.y0:.0f},{d.x1:.0f},{d.y1:.0f}]"
