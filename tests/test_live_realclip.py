@@ -10,13 +10,11 @@ requests the executor got (dry run, nothing sent)."""
 
 from __future__ import annotations
 
-import csv
 import json
 import threading
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import pytest
 
@@ -25,54 +23,41 @@ from gazeintent.types import GazeSample
 pytestmark = pytest.mark.timeout(300)
 
 REPO = Path(__file__).resolve().parents[1]
-CLIP = "neon_scene_phone_clip"
 CLOSURE_S = 0.55
 LOOPS = 3
-# Clip-relative times (s) of the injected closures. Where the wearer looks was read off the gaze
-# track (gaze.csv; the README's frame ranges are approximate): on the phone 1.0-2.2 s and
-# 3.1-4.55 s, on the trees above it 2.35-2.95 s (gaze 80-230 px above the phone's box), saccades
-# in between. Each closure follows at least 0.6 s of one kind of look, the gesture's attention
-# window (0.6 s, ending 0.05 s before the closure).
-PHONE_CLOSURE = (1, 2.00)  # (loop, clip time)
-TREES_CLOSURE = (2, 3.00)
-PHONE_LOOKS = ((1.1, 2.15), (3.15, 4.5))  # for the flip count, saccades excluded
 
 
-def _load_clip(root: Path) -> tuple[list[np.ndarray], np.ndarray, list[GazeSample]]:
-    d = root / CLIP
-    cap = cv2.VideoCapture(str(d / "raw" / "Neon Scene Camera v1 ps1.mp4"))
-    frames = []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        frames.append(f)
-    with (d / "scene_frame_timestamps.csv").open() as fh:
-        ft = np.array([int(r["timestamp_ns"]) for r in csv.DictReader(fh)], dtype=np.int64)
-    t0 = ft[0]
-    with (d / "gaze.csv").open() as fh:
-        gaze = [GazeSample((int(r["timestamp_ns"]) - t0) * 1e-9, float(r["gaze_x_px"]), float(r["gaze_y_px"]),
-                           1.0 if int(r["worn"]) == 255 else 0.0) for r in csv.DictReader(fh)]
-    return frames, (ft - t0) * 1e-9, gaze
+def _closures(clip: Any) -> dict[str, tuple[int, float]]:
+    """(loop, clip time) of the two injected closures, from the committed labels
+    (tests/data/labels_neon_scene_phone_clip.csv, made by looking at the frames): each starts
+    right after the last sample of a labelled look — the phone look before the wearer looks up
+    (1.52-2.22 s), and the trees look (2.40-3.02 s) — in different loops of the stream."""
+    from gazeintent.realdata import NOTHING, looks
+
+    all_looks = looks(clip.times, clip.labels)
+    phone = next(lk for lk in all_looks if lk.label == "cell phone" and lk.duration >= 0.6)
+    trees = max((lk for lk in all_looks if lk.label == NOTHING), key=lambda lk: lk.t_end)
+    return {"phone": (1, phone.t_end + 0.005), "trees": (2, trees.t_end + 0.005)}
 
 
-def _looped_timeline(frames: list[np.ndarray], ft: np.ndarray, gaze: list[GazeSample]) -> tuple[list[Any], dict[str, tuple[float, float]]]:
+def _looped_timeline(clip: Any) -> tuple[list[Any], dict[str, tuple[float, float]], float]:
     from gazeintent.sources.standin import timeline_from_samples
 
+    ft = clip.frame_timestamps
     span = float(ft[-1]) + 1 / 30
-    closures = {"phone": PHONE_CLOSURE, "trees": TREES_CLOSURE}
-    windows = {k: (loop * span + t, loop * span + t + CLOSURE_S) for k, (loop, t) in closures.items()}
+    windows = {k: (loop * span + t, loop * span + t + CLOSURE_S) for k, (loop, t) in _closures(clip).items()}
     samples, frame_events = [], []
+    frames = [clip.frame(i) for i in range(clip.n_frames)]
     for loop in range(LOOPS):
         off = loop * span
-        for g in gaze:
+        for g in clip.samples:
             t = g.timestamp + off
             closed = any(a <= t <= b for a, b in windows.values())
             samples.append(GazeSample(t, g.x, g.y, 0.0 if closed else g.confidence))
         frame_events += [(float(t) + off, (lambda im=im: im)) for t, im in zip(ft, frames)]
     events = timeline_from_samples(samples, (frames[0].shape[1], frames[0].shape[0]),
                                    blinks=list(windows.values()), frames=frame_events)
-    return events, windows
+    return events, windows, span
 
 
 def _config_with_phone() -> Any:
@@ -89,6 +74,7 @@ def _config_with_phone() -> Any:
 
 def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_the_trees(shared_data: Path, tmp_path: Path) -> None:
     from gazeintent.detection.models import ModelUnavailableError, load_default_detector
+    from gazeintent.gesture import GestureConfig
     from gazeintent.live import LiveLoop, make_pipeline
     from gazeintent.recording import BagWriter, replay_bag
     from gazeintent.robot import PickExecutor, make_link
@@ -100,8 +86,14 @@ def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_t
         detector = load_default_detector()
     except ModelUnavailableError as e:
         pytest.skip(f"default detector not installed ('gazeintent fetch-model'): {e}")
-    frames, ft, gaze = _load_clip(shared_data)
-    events, windows = _looped_timeline(frames, ft, gaze)
+    from gazeintent.realdata import NEON_CLIP, flips_per_second, load_clip
+
+    clip = load_clip(NEON_CLIP, shared_data)
+    attention = GestureConfig().attention_window + GestureConfig().guard
+    for kind, (_loop, t) in _closures(clip).items():  # the test's premise, from the labels
+        before = [lab for s, lab in zip(clip.samples, clip.labels) if t - attention <= s.timestamp < t and lab]
+        assert np.mean([lab == ("cell phone" if kind == "phone" else "none") for lab in before]) >= 0.9, kind
+    events, windows, span = _looped_timeline(clip)
     standin = PupilCaptureStandIn(events, port=0, wait_for_subscriber=True).start()
     link = make_link("none")
     executor = PickExecutor(_config_with_phone(), link)
@@ -129,18 +121,25 @@ def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_t
     decisions = [d for d in items if isinstance(d, Decision)]
     phone_ids = {d.track_id for it in items if type(it).__name__ == "Detections" for d in it.detections
                  if d.label == "cell phone"}
-    # Decision flips per second while the wearer looks at the phone (README periods, all loops).
-    span = float(ft[-1]) + 1 / 30
-    on_phone = [d for d in decisions if any(a <= d.timestamp % span <= b for a, b in PHONE_LOOKS)
-                and not any(a - 0.7 <= d.timestamp <= b + 0.1 for a, b in windows.values())]
-    flips = sum(1 for a, b in zip(on_phone, on_phone[1:]) if a.target != b.target and b.timestamp - a.timestamp < 0.1)
-    phone_time = sum(b.timestamp - a.timestamp for a, b in zip(on_phone, on_phone[1:]) if b.timestamp - a.timestamp < 0.1)
+    # Decision flips per second while the wearer looks steadily at the phone (labelled phone
+    # looks, every loop, away from the injected closures and their attention windows).
+    clip_t = clip.times
+    truth, pred, times = [], [], []
+    for d in decisions:
+        i = int(np.searchsorted(clip_t, (d.timestamp % span) - 1e-6))
+        if i >= len(clip_t) or abs(clip_t[i] - d.timestamp % span) > 1e-4:
+            continue
+        near_closure = any(a - attention <= d.timestamp <= b + 0.1 for a, b in windows.values())
+        truth.append(None if near_closure or clip.labels[i] != "cell phone" else "cell phone")
+        pred.append(d.label if d.target is not None else None)
+        times.append(d.timestamp)
+    on_phone = [p for t_, p in zip(truth, pred) if t_ is not None]
     report = {
         "selections": [(s.label, round(s.closure_start, 2)) for s in loop.selections],
         "picks": [(p.label, p.status.value) for p in loop.picks],
         "phone_track_ids": sorted(phone_ids),
-        "decision_flips_per_s_on_phone": round(flips / phone_time, 2) if phone_time else None,
-        "share_of_phone_decisions_on_phone": round(np.mean([d.label == "cell phone" for d in on_phone]), 3) if on_phone else None,
+        "decision_flips_per_s_on_phone": round(flips_per_second(times, truth, pred), 2),
+        "share_of_phone_samples_decided_phone": round(float(np.mean([p == "cell phone" for p in on_phone])), 3),
         "gaze_received": status.source.received.get("gaze", 0),
         "detector_hz": round(status.detect_hz, 1),
         "problems": status.problems(),
