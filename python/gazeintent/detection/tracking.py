@@ -253,9 +253,9 @@ class ObjectTracker:
         tb = np.array([t.box() for t in tracks], dtype=np.float64)
         db = np.array([[d.x0, d.y0, d.x1, d.y1] for d in dets], dtype=np.float64)
         sim = _similarity(tb, db, self.config.nested_weight)
-        labels = [t.label for t in tracks]
-        penalty = np.array([[self.config.class_penalty if d.label != lab else 0.0 for d in dets] for lab in labels])
-        sim = sim - penalty
+        track_labels = np.array([t.label for t in tracks], dtype=object)
+        det_labels = np.array([d.label for d in dets], dtype=object)
+        sim = sim - self.config.class_penalty * (track_labels[:, None] != det_labels[None, :])
         rows, cols = linear_sum_assignment(-sim)
         pairs = [(int(r), int(c)) for r, c in zip(rows, cols) if sim[r, c] >= self.config.min_similarity]
         mt = {r for r, _ in pairs}
