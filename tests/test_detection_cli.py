@@ -39,8 +39,11 @@ def test_detect_prints_writes_csv_and_draws(coffee_png: Path, tmp_path: Path, ca
 
 
 def test_detect_errors(coffee_png: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["detect", str(tmp_path / "missing.png"), "--model", str(tmp_path / "none.onnx")]) == 2
-    assert "ONNX model not found" in capsys.readouterr().err
+    # Paths are checked while parsing, before any model is loaded.
+    assert main(["detect", str(tmp_path / "missing.png")]) == 2
+    assert "argument inputs" in (err := capsys.readouterr().err) and "no such file" in err
+    assert main(["detect", str(coffee_png), "--model", str(tmp_path / "none.onnx")]) == 2
+    assert "argument --model" in (err := capsys.readouterr().err) and "no such file" in err
     if default_model_path(416).is_file():
         ensure_default_model(320, download=False)
         not_image = tmp_path / "x.png"
@@ -49,6 +52,18 @@ def test_detect_errors(coffee_png: Path, tmp_path: Path, capsys: pytest.CaptureF
         assert "cannot read image" in capsys.readouterr().err
         assert main(["detect", str(coffee_png), "--input-size", "320", "--classes", "unicorn"]) == 2
         assert "unknown class name 'unicorn'" in capsys.readouterr().err
+
+
+def test_detect_says_when_it_finds_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    try:
+        ensure_default_model(320, download=False)
+    except ModelUnavailableError as exc:
+        pytest.skip(str(exc))
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((240, 320, 3), 127, np.uint8))
+    assert main(["detect", str(blank), "--input-size", "320"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out == [f"{blank}: no objects found (score >= 0.25)"]
 
 
 def test_fetch_model_print_path(capsys: pytest.CaptureFixture[str]) -> None:

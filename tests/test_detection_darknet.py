@@ -245,5 +245,5 @@ def test_convert_darknet_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert YoloOnnx(tmp_path / "m.onnx").input_size == (32, 32)
     _write_weights(w, np.ones(23, np.float32))
     assert main(["convert-darknet", str(p), str(w), "-o", str(tmp_path / "m.onnx")]) == 2
-    assert "floats missing" in capsys.readouterr().out
+    assert "floats missing" in capsys.readouterr().err
 

@@ -159,4 +159,6 @@ def test_replay_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "GazeSample" in out and "400" in out
     assert "blink_onset" in out and "SELECTED track 7 (cup), closure 0.60 s" in out
     assert png.stat().st_size > 10_000
-    assert replay_main(parser.parse_args([str(tmp_path / "none")])) == 1
+    with pytest.raises(SystemExit) as refused:  # a missing bag is refused while parsing
+        parser.parse_args([str(tmp_path / "none")])
+    assert refused.value.code == 2

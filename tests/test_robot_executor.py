@@ -378,7 +378,7 @@ def test_sim_stops_cleanly_on_ctrl_c_and_on_duration(tmp_path: Path) -> None:
     assert done.returncode == 0 and "robot-sim stopped" in done.stdout
     bad = subprocess.run([sys.executable, "-m", "gazeintent.cli", "robot-sim", "--duration", "-1"],
                          capture_output=True, text=True, env=env, timeout=30)
-    assert bad.returncode == 2 and "--duration must be a positive number" in bad.stderr
+    assert bad.returncode == 2 and "argument --duration: must be > 0" in bad.stderr
 
 
 def test_a_second_process_discovers_ros_type_names_and_qos(sim: Sim, link: RobotLink) -> None:

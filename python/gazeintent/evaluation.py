@@ -34,6 +34,7 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
+from gazeintent.cli_args import float_range, nonneg_int, output_dir, positive_int
 from gazeintent.events import EventCounts, classify_events, table_i
 from gazeintent.hypothesis import HypothesisCache
 from gazeintent.intent import DEFAULTS, GazeEMD
@@ -429,12 +430,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "gesture selections, Table II) and, when ../shared/data is present, on the real Neon clip. "
         "Writes results.json and PNG plots."
     )
-    parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
-    parser.add_argument("--participants", type=int, default=None, help="simulated participants (default 9; 2 with --quick)")
-    parser.add_argument("--seed", type=int, default=0, help="base seed of the EVALUATION participants (tuning uses 101)")
+    parser.add_argument("--out", type=output_dir, required=True, help="output directory (created)")
+    parser.add_argument("--participants", type=positive_int, default=None, help="simulated participants (default 9; 2 with --quick)")
+    parser.add_argument("--seed", type=nonneg_int, default=0, help="base seed of the EVALUATION participants (tuning uses 101)")
     parser.add_argument("--quick", action="store_true", help="small run (2 participants, 2 objects, short recordings) for tests")
-    parser.add_argument("--scale", type=float, default=1.0,
-                        help="object size factor for Observing Objects (e.g. 2: the same objects seen from closer)")
+    parser.add_argument("--scale", type=float_range(0.2, 3.0), default=1.0,  # scene.single_object_scene's range
+                        help="object size factor for Observing Objects, 0.2 to 3 (e.g. 2: the same objects seen from closer)")
     parser.add_argument("--tune", action="store_true", help="also run the parameter grid search on the tuning seeds")
     parser.add_argument("--no-realclip", action="store_true", help="skip the real Neon clip even if present")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")

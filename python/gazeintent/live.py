@@ -37,6 +37,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from gazeintent.cli_args import existing_file, frame_dim, keyword_or_existing_file, new_output_dir, port, positive_float
 from gazeintent.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
@@ -451,12 +452,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--source", nargs="+", required=True, metavar="KIND",
                         help="pupil | neon | recording PATH | sim")
     parser.add_argument("--host", default="127.0.0.1", help="Pupil Capture host (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=50020, help="Pupil Remote port (default 50020)")
-    parser.add_argument("--frame-size", type=int, nargs=2, metavar=("W", "H"), default=None,
+    parser.add_argument("--port", type=port, default=50020, help="Pupil Remote port (default 50020)")
+    parser.add_argument("--frame-size", type=frame_dim, nargs=2, metavar=("W", "H"), default=None,
                         help="world frame size if frames are not streamed (Pupil Core default 1280 720)")
     parser.add_argument("--address", default=None, help="Neon Companion address (default: discover)")
-    parser.add_argument("--speed", type=float, default=1.0, help="recording playback speed (default 1)")
-    parser.add_argument("--detector", default="default",
+    parser.add_argument("--speed", type=positive_float, default=1.0, help="recording playback speed (default 1)")
+    parser.add_argument("--detector", default="default", type=keyword_or_existing_file("default", "scene", "none"),
                         help="default (YOLOv3-tiny COCO, see 'gazeintent fetch-model'), an .onnx path, "
                              "'scene' (the sim's ground-truth boxes) or 'none'")
     parser.add_argument("--classes", nargs="+", default=None, help="keep only these detector classes")
@@ -467,14 +468,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "or blink events when the recording has no aperture)")
     parser.add_argument("--robot", default="none", choices=("none", "auto", "dds", "rclpy"),
                         help="robot link backend (default none: selections are only shown/recorded)")
-    parser.add_argument("--picks", type=Path, default=None,
+    parser.add_argument("--picks", type=existing_file, default=None,
                         help="pick configuration TOML (trajectories per object); without it no robot motion")
-    parser.add_argument("--record", type=Path, default=None, metavar="BAG", help="record the session to a rosbag2 bag")
+    parser.add_argument("--record", type=new_output_dir, default=None, metavar="BAG", help="record the session to a rosbag2 bag")
     parser.add_argument("--no-frames-in-bag", action="store_true", help="leave world images out of the bag")
-    parser.add_argument("--bag-flush", type=float, default=5.0, metavar="S",
+    parser.add_argument("--bag-flush", type=positive_float, default=5.0, metavar="S",
                         help="close a complete bag split every S seconds: a crash loses at most that much "
                              "(default 5)")
-    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    parser.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds")
+    parser.add_argument("--loopback", action="store_true",
+                        help="DDS on this machine only (the shipped loopback config, as 'robot-sim --loopback'), "
+                             "unless CYCLONEDDS_URI is set")
 
 
 def sim_source(speed: float = 1.0, attempts: int = 6, seed: int = 1) -> tuple[GazeSource, Any, Any, Any]:
@@ -565,11 +569,16 @@ def main(args: argparse.Namespace) -> int:
     """Build the pipeline from the options and run it with a one-line live status."""
     from rich.console import Console
     from rich.live import Live
+    from rich.markup import escape  # messages quote user input and extras like [neon]
     from rich.text import Text
 
     from gazeintent.gesture import PUPIL_BLINK_EVENT_PADDING, GestureConfig, GestureConfirmer
 
     console = Console(stderr=True)
+    if getattr(args, "loopback", False):
+        from gazeintent.robot.link import use_loopback
+
+        use_loopback()  # before the first DDS participant of this process
     kind, rest = args.source[0], args.source[1:]
     standin = scene = None
     try:
@@ -590,13 +599,13 @@ def main(args: argparse.Namespace) -> int:
         elif kind == "sim":
             source, standin, scene, _ = sim_source(args.speed)
         else:
-            console.print(f"[red]unknown source {kind!r}: choose pupil, neon, recording PATH or sim[/red]")
+            console.print(f"[red]unknown source {escape(repr(kind))}: choose pupil, neon, recording PATH or sim[/red]")
             return 2
         if kind != "recording" and rest:
-            console.print(f"[red]--source {kind} takes no argument (got {rest})[/red]")
+            console.print(f"[red]--source {escape(kind)} takes no argument (got {escape(str(rest))})[/red]")
             return 2
     except (ConnectionError, FileNotFoundError, ValueError, ImportError) as e:
-        console.print(f"[red]cannot open the source: {e}[/red]")
+        console.print(f"[red]cannot open the source: {escape(str(e))}[/red]")
         return 1
 
     link: Any = None
@@ -637,7 +646,7 @@ def main(args: argparse.Namespace) -> int:
                 part.close()
         if standin is not None:
             standin.stop()
-        console.print(f"[red]cannot start: {e}[/red]")
+        console.print(f"[red]cannot start: {escape(str(e))}[/red]")
         return 2
 
     loop = LiveLoop(source, detector, tracker, classifier, confirmer, executor, link, writer)

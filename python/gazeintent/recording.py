@@ -40,6 +40,7 @@ from typing import Any, Union
 import numpy as np
 import yaml
 
+from gazeintent.cli_args import existing_dir, output_file
 from gazeintent.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
 __all__ = ["Detections", "BagWriter", "BagReader", "replay_bag", "rerun", "RerunResult", "TOPICS", "make_typestore",
@@ -472,10 +473,10 @@ def rerun(items: Iterator[BagItem] | list[BagItem], classifier: Any, confirmer: 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``gazeintent replay``."""
-    parser.add_argument("bag", type=Path, help="a bag written by 'gazeintent run --record'")
+    parser.add_argument("bag", type=existing_dir, help="a bag written by 'gazeintent run --record'")
     parser.add_argument("--timeline", action="store_true",
                         help="print every blink, target change and selection in time order")
-    parser.add_argument("--plot", type=Path, default=None, metavar="PNG",
+    parser.add_argument("--plot", type=output_file, default=None, metavar="PNG",
                         help="save a timeline plot (gaze x/y, blinks, decisions, selections)")
     parser.add_argument("--rerun", action="store_true",
                         help="recompute decisions and selections from the recorded frames, boxes and gaze "
@@ -549,13 +550,14 @@ def _plot(items: list[BagItem], out: Path) -> None:
 def main(args: argparse.Namespace) -> int:
     """Print a bag's summary (and timeline / plot)."""
     from rich.console import Console
+    from rich.markup import escape  # error messages quote paths and may contain [brackets]
     from rich.table import Table
 
     console = Console()
     try:
         reader = BagReader(args.bag)
     except FileNotFoundError as e:
-        console.print(f"[red]{e}[/red]")
+        console.print(f"[red]{escape(str(e))}[/red]")
         return 1
     items = list(reader)
     table = Table(title=f"{args.bag}")
@@ -580,7 +582,7 @@ def main(args: argparse.Namespace) -> int:
             res = rerun(items, GazeEMD(measure=args.measure),
                         GestureConfirmer(GestureConfig(source=args.gesture, on_backwards="skip")))
         except (RuntimeError, ValueError) as e:
-            console.print(f"[red]cannot re-run: {e}[/red]")
+            console.print(f"[red]cannot re-run: {escape(str(e))}[/red]")
             return 1
         console.print(f"re-run ({args.measure}): {len(res.decisions)} decisions, "
                       f"agreement with the recorded ones {res.agreement:.1%}; "

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazeintent.cli_args import existing_file, float_range, output_dir, output_file, yolo_input_size
 from gazeintent.types import Detection
 
 __all__ = ["add_arguments", "main", "draw_detections", "iter_frames"]
@@ -82,18 +83,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "images, --csv a table (file, frame, label, class_id, score, x0, y0, x1, y1, track_id). Uses the default "
         "model (run 'gazeintent fetch-model' once) unless --model is given."
     )
-    parser.add_argument("inputs", nargs="+", type=Path, help="image files (png/jpg/…) or videos (mp4/avi/…)")
-    parser.add_argument("--model", type=Path, default=None, help="ONNX model (default: the cached YOLOv3-tiny COCO)")
+    parser.add_argument("inputs", nargs="+", type=existing_file, help="image files (png/jpg/…) or videos (mp4/avi/…)")
+    parser.add_argument("--model", type=existing_file, default=None, help="ONNX model (default: the cached YOLOv3-tiny COCO)")
     parser.add_argument("--kind", default="auto", choices=["auto", "yolov2", "darknet_yolo", "yolov5", "yolov8"],
                         help="output layout of --model (default: from its metadata / output shapes)")
-    parser.add_argument("--input-size", type=int, default=None, help="network input size (default model: 416)")
+    parser.add_argument("--input-size", type=yolo_input_size, default=None, help="network input size, a multiple of 32 (default model: 416)")
     parser.add_argument("--backend", default="auto", choices=["auto", "onnxruntime", "opencv"], help="inference backend")
     parser.add_argument("--classes", default=None, help="comma-separated class names or ids to keep, e.g. 'cup,bottle,scissors'")
-    parser.add_argument("--score", type=float, default=0.25, help="score threshold (objectness × class probability)")
-    parser.add_argument("--nms", type=float, default=0.45, help="NMS IoU threshold (within a class)")
+    parser.add_argument("--score", type=float_range(0.0, 1.0), default=0.25, help="score threshold (objectness × class probability)")
+    parser.add_argument("--nms", type=float_range(0.0, 1.0), default=0.45, help="NMS IoU threshold (within a class)")
     parser.add_argument("--track", action="store_true", help="assign track ids across the frames of a video")
-    parser.add_argument("--draw", type=Path, default=None, help="folder to write annotated frames into")
-    parser.add_argument("--csv", type=Path, default=None, help="write every detection to this CSV file")
+    parser.add_argument("--draw", type=output_dir, default=None, help="folder to write annotated frames into")
+    parser.add_argument("--csv", type=output_file, default=None, help="write every detection to this CSV file")
 
 
 def _parse_classes(spec: str | None) -> list[str | int] | None:
@@ -132,12 +133,14 @@ def main(args: argparse.Namespace) -> int:
     try:
         for path in args.inputs:
             tracker = IoUTracker() if args.track else None
+            found = 0
             try:
                 frames = iter_frames(path)
                 for i, frame in tqdm(frames, total=_frame_count(path), desc=path.name, unit="frame", disable=None, leave=False):
                     dets = det.detect(frame)
                     if tracker is not None:
                         dets = tracker.update(dets)
+                    found += len(dets)
                     for d in dets:
                         tid = "" if d.track_id is None else d.track_id
                         tqdm.write(f"{path}:{i} {d.label} {d.score:.3f} [{d.x0:.0f},{d.y0:.0f},{d.x1:.0f},{d.y1:.0f}]"
@@ -151,6 +154,9 @@ def main(args: argparse.Namespace) -> int:
             except (FileNotFoundError, ValueError) as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
+            if not found:
+                print(f"{path}: no objects found (score >= {args.score:g}"
+                      + (f", classes {args.classes}" if args.classes else "") + ")")
     finally:
         if csv_file is not None:
             csv_file.close()

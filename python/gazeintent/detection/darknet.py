@@ -31,11 +31,14 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from gazeintent.cli_args import existing_file, output_file, yolo_input_size
 
 __all__ = [
     "CfgSection",
@@ -546,11 +549,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "OpenCV 5 DNN run. Batch norm is folded into the convolutions; the head description (anchors, masks, "
         "classes) is stored as ONNX metadata for the decoder."
     )
-    parser.add_argument("cfg", type=Path, help="darknet .cfg file")
-    parser.add_argument("weights", type=Path, help="darknet .weights file (must match the cfg)")
-    parser.add_argument("-o", "--output", type=Path, required=True, help="ONNX file to write")
-    parser.add_argument("--input-size", type=int, default=None, help="square network input size (default: the cfg's width/height)")
-    parser.add_argument("--names", type=Path, default=None, help="class names file (one per line, e.g. coco.names)")
+    parser.add_argument("cfg", type=existing_file, help="darknet .cfg file")
+    parser.add_argument("weights", type=existing_file, help="darknet .weights file (must match the cfg)")
+    parser.add_argument("-o", "--output", type=output_file, required=True, help="ONNX file to write")
+    parser.add_argument("--input-size", type=yolo_input_size, default=None, help="square network input size (default: the cfg's width/height)")
+    parser.add_argument("--names", type=existing_file, default=None, help="class names file (one per line, e.g. coco.names)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -558,7 +561,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         out = convert_darknet(args.cfg, args.weights, args.output, input_size=args.input_size, names=args.names)
     except (DarknetError, FileNotFoundError) as exc:
-        print(f"error: {exc}")
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0

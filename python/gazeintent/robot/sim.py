@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
+from gazeintent.cli_args import int_range, output_file, positive_float, ros_topic
 from gazeintent.robot import messages as m
 from gazeintent.robot.link import UR_JOINT_NAMES, LinkTopics, use_loopback
 
@@ -227,19 +228,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "commands. Ctrl-C stops it. Domain id: --domain-id or ROS_DOMAIN_ID (default 0)."
     )
     d = LinkTopics()
-    parser.add_argument("--domain-id", type=int, default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)")
-    parser.add_argument("--rate", type=float, default=50.0, help="joint state rate in Hz (default 50)")
-    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
+    parser.add_argument("--domain-id", type=int_range(0, 232), default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)")
+    parser.add_argument("--rate", type=positive_float, default=50.0, help="joint state rate in Hz (default 50)")
+    parser.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
     parser.add_argument("--initial", type=_floats, default=None,
                         help="initial joint positions in rad, comma-separated, UR joint order (default 0,-1.57,1.57,-1.57,-1.57,0)")
-    parser.add_argument("--trajectory-topic", default=d.trajectory, help=f"controller topic (default {d.trajectory})")
-    parser.add_argument("--joint-states-topic", default=d.joint_states, help=f"joint state topic (default {d.joint_states})")
-    parser.add_argument("--gripper-command-topic", default=d.gripper_command, help=f"default {d.gripper_command}")
-    parser.add_argument("--gripper-state-topic", default=d.gripper_state, help=f"default {d.gripper_state}")
-    parser.add_argument("--gripper-speed", type=float, default=2.0, help="gripper command units per second (default 2)")
+    parser.add_argument("--trajectory-topic", type=ros_topic, default=d.trajectory, help=f"controller topic (default {d.trajectory})")
+    parser.add_argument("--joint-states-topic", type=ros_topic, default=d.joint_states, help=f"joint state topic (default {d.joint_states})")
+    parser.add_argument("--gripper-command-topic", type=ros_topic, default=d.gripper_command, help=f"default {d.gripper_command}")
+    parser.add_argument("--gripper-state-topic", type=ros_topic, default=d.gripper_state, help=f"default {d.gripper_state}")
+    parser.add_argument("--gripper-speed", type=positive_float, default=2.0, help="gripper command units per second (default 2)")
     parser.add_argument("--loopback", action="store_true",
                         help="use the shipped loopback-only Cyclone DDS config unless CYCLONEDDS_URI is set")
-    parser.add_argument("--trajectory-log", type=Path, default=None,
+    parser.add_argument("--trajectory-log", type=output_file, default=None,
                         help="append every received trajectory as a JSON line to this file")
     parser.add_argument("-v", "--verbose", action="store_true", help="log every trajectory")
 

@@ -40,6 +40,8 @@ import msgpack
 import numpy as np
 import zmq
 
+from gazeintent.cli_args import existing_dir, frame_dim, port_or_zero, positive_float
+
 __all__ = ["TimelineEvent", "PupilCaptureStandIn", "timeline_from_recording", "timeline_from_samples",
            "synthetic_timeline", "gaze_payload", "blink_events", "card_image", "add_arguments", "main"]
 
@@ -490,14 +492,14 @@ class PupilCaptureStandIn:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``gazeintent pupil-sim``."""
-    parser.add_argument("--recording", type=Path, default=None,
+    parser.add_argument("--recording", type=existing_dir, default=None,
                         help="Pupil Player export folder to stream (default: synthetic gaze circling the frame)")
-    parser.add_argument("--port", type=int, default=50020, help="Pupil Remote port (default 50020; 0 = any free port)")
+    parser.add_argument("--port", type=port_or_zero, default=50020, help="Pupil Remote port (default 50020; 0 = any free port)")
     parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1)")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=positive_float, default=None,
                         help="stop after this many seconds (default: run until Ctrl-C)")
-    parser.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
-    parser.add_argument("--frame-size", type=int, nargs=2, default=(1280, 720), metavar=("W", "H"),
+    parser.add_argument("--speed", type=positive_float, default=1.0, help="playback speed factor (default 1)")
+    parser.add_argument("--frame-size", type=frame_dim, nargs=2, default=(1280, 720), metavar=("W", "H"),
                         help="world frame size for synthetic frames (default 1280 720)")
     parser.add_argument("--format", dest="frame_format", default="jpeg", choices=("jpeg", "bgr", "gray"),
                         help="frame.world format (default jpeg)")
@@ -511,6 +513,7 @@ def _circle(t: float) -> tuple[float, float, float]:
 def main(args: argparse.Namespace) -> int:
     """Run the stand-in until ``--duration`` elapses or Ctrl-C."""
     from rich.console import Console
+    from rich.markup import escape
 
     console = Console(stderr=True)
     size = tuple(args.frame_size)
@@ -524,7 +527,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         standin.start()
     except zmq.ZMQError as e:
-        console.print(f"[red]cannot bind tcp://{args.host}:{args.port}: {e}[/red]")
+        console.print(f"[red]cannot bind tcp://{escape(args.host)}:{args.port}: {escape(str(e))}[/red]")
         return 1
     console.print(f"Pupil Capture stand-in: Pupil Remote tcp://{args.host}:{standin.remote_port} "
                   f"(SUB_PORT {standin.sub_port}, PUB_PORT {standin.pub_port}); Ctrl-C to stop")
