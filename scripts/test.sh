@@ -28,8 +28,10 @@ want = sys.argv[1]
 have = {d.metadata["Name"].lower(): d.version for d in metadata.distributions() if d.metadata["Name"].lower().startswith("opencv-")}
 ok = have == {"opencv-python-headless": want, "opencv-contrib-python-headless": want}
 if ok:
+    # The function itself, not just the name: a headless cv2/ with contrib's leftover stub folders
+    # has a cv2.saliency namespace package without any function in it.
     import cv2
-    ok = hasattr(cv2, "saliency") and want.startswith(cv2.__version__)
+    ok = hasattr(getattr(cv2, "saliency", None), "StaticSaliencyFineGrained_create") and want.startswith(cv2.__version__)
 sys.exit(0 if ok else 1)
 EOF
 }
@@ -51,7 +53,7 @@ else
     "${PIP[@]}" install --quiet --no-deps --force-reinstall "opencv-contrib-python-headless==${OPENCV_VERSION}"
     opencv_ready || { echo "error: OpenCV set-up failed (cv2.saliency missing or versions differ): $(opencv_dists | tr '\n' ' ')" >&2; exit 1; }
 fi
-"$PY" -c "import cv2; print('   cv2', cv2.__version__, 'from', cv2.__file__, '(cv2.saliency present)')"
+"$PY" -c "import cv2; cv2.saliency.StaticSaliencyFineGrained_create(); print('   cv2', cv2.__version__, 'from', cv2.__file__, '(cv2.saliency present)')"
 # pip's own view of the environment: gazeintent's requirements must all be met.
 if ! check=$("${PIP[@]}" check 2>&1); then
     if grep -i -E 'gazeintent|opencv' <<<"$check"; then

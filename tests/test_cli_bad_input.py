@@ -88,6 +88,8 @@ CASES: dict[str, list[Case]] = {
         c("--source", "sim", "--speed", "0", says="--speed"),
         c("--source", "sim", "--bag-flush", "nan", says="--bag-flush"),
         c("--source", "sim", "--picks", "{missing}", says="--picks"),
+        c("--source", "sim", "--picks", "{file}", says="--picks"),  # not a pick config: refused before the sim starts
+        c("--source", "sim", "--picks", "{toml}", says="no joint limits"),
         c("--source", "sim", "--record", "{dir}", says="--record"),
         c("--source", "sim", "--record", UNWRITABLE + "/s.bag", says="--record"),
         c("--source", "sim", "--detector", "{missing}", says="--detector"),
@@ -164,7 +166,10 @@ def test_bad_input_is_one_line_no_traceback(command: str, case: Case, tmp_path: 
     a_dir = tmp_path / "a_folder"
     a_dir.mkdir()
     fill = {"{file}": str(a_file), "{dir}": str(a_dir), "{missing}": str(tmp_path / "missing"),
-            "{new}": str(tmp_path / "new")}
+            "{new}": str(tmp_path / "new"), "{toml}": str(tmp_path / "picks.toml")}
+    # A pick config with mistakes (no joint limits, a waypoint without its time).
+    (tmp_path / "picks.toml").write_text('[objects.cup]\ngrasp = 0.5\napproach = [{ positions = [0, 0, 0, 0, 0, 0] }]\n'
+                                         'retreat = [{ positions = [0, 0, 0, 0, 0, 0], time_from_start = 1.0 }]\n')
     args = [command]
     for a in case.args:
         for key, value in fill.items():

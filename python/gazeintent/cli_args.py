@@ -34,6 +34,7 @@ __all__ = [
     "new_output_dir",
     "output_file",
     "ros_topic",
+    "pick_config_file",
     "yolo_input_size",
     "keyword_or_existing_file",
 ]
@@ -246,6 +247,18 @@ def ros_topic(text: str) -> str:
     except ValueError as exc:
         raise Error(str(exc)) from None
     return text
+
+
+def pick_config_file(text: str) -> Path:
+    """A pick configuration file (TOML/YAML) that loads and validates (:func:`load_pick_config`)."""
+    path = existing_file(text)
+    from gazeintent.robot.config import load_pick_config
+
+    try:
+        load_pick_config(path)
+    except ValueError as exc:  # PickConfigError: names the entry
+        raise Error(str(exc)) from None
+    return path
 
 
 def yolo_input_size(text: str) -> int:

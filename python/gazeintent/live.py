@@ -37,7 +37,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from gazeintent.cli_args import existing_file, frame_dim, keyword_or_existing_file, new_output_dir, port, positive_float
+from gazeintent.cli_args import frame_dim, keyword_or_existing_file, new_output_dir, pick_config_file, port, positive_float
 from gazeintent.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
@@ -468,7 +468,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "or blink events when the recording has no aperture)")
     parser.add_argument("--robot", default="none", choices=("none", "auto", "dds", "rclpy"),
                         help="robot link backend (default none: selections are only shown/recorded)")
-    parser.add_argument("--picks", type=existing_file, default=None,
+    parser.add_argument("--picks", type=pick_config_file, default=None,
                         help="pick configuration TOML (trajectories per object); without it no robot motion")
     parser.add_argument("--record", type=new_output_dir, default=None, metavar="BAG", help="record the session to a rosbag2 bag")
     parser.add_argument("--no-frames-in-bag", action="store_true", help="leave world images out of the bag")

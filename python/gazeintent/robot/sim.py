@@ -21,7 +21,6 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TextIO
 
 from gazeintent.cli_args import int_range, output_file, positive_float, ros_topic
