@@ -223,3 +223,23 @@ def test_scalar_ray_path_matches_vectorised() -> None:
         assert np.abs(one - cam.pixel_to_ray(x, y)).max() < 1e-8
     with pytest.raises(ValueError, match="finite"):
         PINHOLE.pixel_to_ray_one(math.nan, 1.0)
+
+
+def test_fixation_classifier_sees_a_fixation_confirmed_and_completed_by_one_sample() -> None:
+    """A fixation whose window passes the duration test at the very sample that breaks it is
+    never in ``OnlineFixationDetector.current``, only in what ``update`` returns; the classifier
+    must still decide for it at that sample (and only there: the next samples are a saccade)."""
+    box = Detection(500, 300, 700, 420, "cup", track_id=7)
+    # 17 samples at 200 Hz span exactly the 80 ms minimum; the 18th jumps 30° away.
+    gaze = [GazeSample(k * 0.005, 600.0, 360.0, 0.95) for k in range(17)]
+    gaze += [GazeSample(17 * 0.005 + k * 0.005, 1100.0 + 5 * k, 600.0, 0.95) for k in range(5)]
+    det = OnlineFixationDetector(PINHOLE)
+    shown, done = [], []
+    for g in gaze:
+        done += det.update(g)
+        shown.append(det.current)
+    assert len(done) == 1 and all(c is None for c in shown)  # the case this test is about
+    clf = FixationClassifier(PINHOLE)
+    targets = [clf.update(None, [box] if i == 0 else None, g).target for i, g in enumerate(gaze)]
+    assert targets[17] == 7
+    assert targets[:17] == [None] * 17 and targets[18:] == [None] * 4

@@ -9,8 +9,8 @@ None/empty), in frame pixels.
 
 * :class:`FixationClassifier` — the paper's fixation baseline: Pupil's dispersion–duration
   detector (:class:`OnlineFixationDetector`) runs on the gaze; the target is the object whose box
-  contains the centre of the fixation in progress, None during saccades or while no fixation has
-  been confirmed yet.
+  contains the centre of the fixation in progress (or of a fixation the newest sample both
+  confirmed and completed), None during saccades or while no fixation has been confirmed yet.
 * :class:`HitScanClassifier` lives in :mod:`gazeintent.baselines.hitscan`.
 """
 
@@ -47,6 +47,7 @@ class FixationClassifier:
         self.detector = OnlineFixationDetector(camera, params)
         self._objects = ObjectsInForce()
         self.completed: list[Fixation] = []  # fixations finished so far (for inspection/plots)
+        self._shown = -1  # first_index of the newest fixation ``current`` has shown
 
     @property
     def current_fixation(self) -> Fixation | None:
@@ -63,12 +64,28 @@ class FixationClassifier:
         Decision.timestamp is the newest gaze sample's, else the frame's, else the previous one.
         """
         samples = self._objects.take(detections, gaze)
+        unseen: Fixation | None = None
         for g in samples:
             if not (math.isfinite(g.x) and math.isfinite(g.y)):
                 g = GazeSample(g.timestamp, g.x, g.y, 0.0)
-            self.completed.extend(self.detector.update(g))
+            done = self.detector.update(g)
+            self.completed.extend(done)
+            # ``current`` never shows a fixation that one sample both confirms and ends (the
+            # window passes the duration test and the same sample breaks the dispersion or the
+            # duration limit): it exists only in what update() returns. Such a fixation counts
+            # for the decision at the sample that completed it, else the classifier could never
+            # see it (6 of 35 fixations of Pupil's rec_A_fix_blink, 14 of 169 of rec_B_velocity).
+            # A fixation that ``current`` did show ended at the previous sample and is not
+            # repeated at the sample that left it.
+            fresh = [f for f in done if f.first_index != self._shown]
+            unseen = fresh[-1] if fresh else None
+            cur = self.detector.current
+            if cur is not None:
+                self._shown = cur.first_index
         t = self._objects.stamp(frame, samples)
         fix = self.detector.current
+        if fix is None and unseen is not None:
+            fix = unseen
         return fixation_decision(t, fix, self._objects.detections, self._objects.ids, self.method)
 
 
