@@ -56,7 +56,7 @@ def test_kappa_edge_cases():
 def test_eval_quick_writes_all_tables(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     add_arguments(parser)
-    args = parser.parse_args(["--out", str(tmp_path), "--quick", "--participants", "1", "--no-realclip", "--no-progress"])
+    args = parser.parse_args(["--out", str(tmp_path), "--quick", "--participants", "1", "--no-real", "--no-progress"])
     assert main(args) == 0
     res = json.loads((tmp_path / "results.json").read_text())
     obs = res["observing"]
@@ -75,7 +75,7 @@ def test_eval_quick_writes_all_tables(tmp_path, capsys):
     tab = inter["table_ii"]
     assert tab["attempts"] == 4
     assert tab["correct"] + tab["deletion_classification"] + tab["deletion_detection"] == tab["attempts"]
-    assert res["realclip"] == {"skipped": "--no-realclip"}
+    assert res["real"] == {"skipped": "--no-real"}
     for png in ("kappa.png", "distances.png"):
         assert (tmp_path / png).stat().st_size > 5000
     out = capsys.readouterr().out

@@ -9,13 +9,16 @@
    close their eyes (~N(0.5, 0.15) s) to select it; GazeEMD decisions go through
    :class:`~gazeintent.gesture.GestureConfirmer`. Table II: correct / deletion by
    misclassification / deletion by missed gesture (plus insertions: selections nobody asked for).
-3. The real Neon clip (:mod:`gazeintent.realclip`), when ``../shared/data`` is present.
+3. The real clips with video (:mod:`gazeintent.evaluation_real`), when ``../shared/data`` is
+   present: every registered method plus the offline fixation baseline, hand and detector boxes,
+   17 calibration offsets, scored against the hand-made labels (``--no-real`` skips it,
+   ``--real-only`` runs only it).
 
 ``--tune`` runs the grid search that chose GazeEMD's defaults on TUNING participants (seeds
 disjoint from the evaluation seeds) and prints the table for docs/evaluation.md.
 
 Outputs in ``--out``: results.json (everything), results.md (the tables), traces.json (Fig. 5
-data), kappa.png (Fig. 4), distances.png (Fig. 5), realclip_timeline*.png.
+data), kappa.png (Fig. 4), distances.png (Fig. 5), realeval_timeline_<clip>.png.
 """
 
 from __future__ import annotations
@@ -384,7 +387,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = (
         "Run the paper's experiments on simulated participants over the built-in scene "
         "(Observing Objects: kappa per object and method, Table I event analysis; Interaction: "
-        "gesture selections, Table II) and, when ../shared/data is present, on the real Neon clip. "
+        "gesture selections, Table II) and, when ../shared/data is present, every method on the real clips "
+        "with video (hand and detector boxes, 17 calibration offsets). "
         "Writes results.json and PNG plots."
     )
     parser.add_argument("--out", type=Path, required=True, help="output directory (created)")
@@ -394,12 +398,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scale", type=float, default=1.0,
                         help="object size factor for Observing Objects (e.g. 2: the same objects seen from closer)")
     parser.add_argument("--tune", action="store_true", help="also run the parameter grid search on the tuning seeds")
-    parser.add_argument("--no-realclip", action="store_true", help="skip the real Neon clip even if present")
+    parser.add_argument("--no-real", action="store_true", help="skip the real clips even if ../shared/data is present")
+    parser.add_argument("--real-only", action="store_true", help="run only the real-clip evaluation (no simulated experiments)")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
 def _print_summary(res: dict[str, Any]) -> None:
-    obs = res["observing"]
+    obs = res.get("observing")
+    if obs is None:
+        _print_real(res)
+        return
     print("\nObserving Objects — median Cohen's kappa over participants")
     print("object    " + "".join(f"{m:>16}" for m in METHODS))
     for o, row in obs["kappa_summary"].items():
@@ -418,18 +426,23 @@ def _print_summary(res: dict[str, Any]) -> None:
               f"accuracy within predictions {100 * inter['accuracy_within_predictions']:.1f} %")
     else:
         print(f"\nInteraction skipped: {inter.get('skipped')}")
-    rc = res.get("realclip", {})
-    if "agreement" in rc:
-        for r in (rc, res.get("realclip_hand_boxes", {})):
-            if "agreement" in r:
-                print(f"\nReal Neon clip: agreement with the README's on/off description {100 * r['agreement']:.1f} % "
-                      f"(gaze-inside-box {100 * r['agreement_gaze_inside_box']:.1f} %; boxes from {r['boxes_source']})")
-    elif rc:
-        print(f"\nReal Neon clip skipped: {rc.get('skipped')}")
+    _print_real(res)
+
+
+def _print_real(res: dict[str, Any]) -> None:
+    real = res.get("real", {})
+    if real:
+        from gazeintent import evaluation_real
+
+        print("\nReal clips (per gaze sample against the hand-made labels)\n")
+        print(evaluation_real.results_markdown(real))
 
 
 def results_markdown(res: dict[str, Any]) -> str:
     """The result tables as Markdown (what docs/evaluation.md shows), from a results dict."""
+    real = _real_markdown(res)
+    if "observing" not in res:
+        return real
     obs = res["observing"]
     methods = list(next(iter(obs["kappa_summary"].values())))
     out = ["**Cohen's kappa per object** (median [min–max] over participants)", "",
@@ -454,7 +467,18 @@ def results_markdown(res: dict[str, Any]) -> str:
                 f"| deletion (detection: gesture missed) | {t['deletion_detection']} |",
                 f"| insertions (unintended selections) | {t['insertions']} |",
                 f"| accuracy within predictions | {100 * inter['accuracy_within_predictions']:.1f} % |"]
+    if real:
+        out += ["", real]
     return "\n".join(out)
+
+
+def _real_markdown(res: dict[str, Any]) -> str:
+    real = res.get("real")
+    if not real:
+        return ""
+    from gazeintent import evaluation_real
+
+    return "**Real clips** (per gaze sample against the hand-made labels)\n\n" + evaluation_real.results_markdown(real)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -474,16 +498,21 @@ def main(args: argparse.Namespace) -> int:
         "classifier_defaults": {**{f"{m}-{sig}": list(v) for (m, sig), v in MEASURE_DEFAULTS.items()},
                                 "l": DEFAULTS.l, "k": DEFAULTS.k, "normalize": DEFAULTS.normalize, "emd_px": EMD_PX},
     }
-    res["observing"] = observing_experiment(cfg, progress)
-    res["interaction"] = interaction_experiment(cfg, progress)
-    if args.no_realclip:
-        res["realclip"] = {"skipped": "--no-realclip"}
+    if not args.real_only:
+        res["observing"] = observing_experiment(cfg, progress)
+        res["interaction"] = interaction_experiment(cfg, progress)
+    if args.no_real:
+        res["real"] = {"skipped": "--no-real"}
     else:
-        from gazeintent import realclip
+        from gazeintent import evaluation_real
 
-        res["realclip"] = realclip.evaluate(out, progress=progress)
-        if "skipped" not in res["realclip"]:
-            res["realclip_hand_boxes"] = realclip.evaluate(out, progress=progress, boxes="hand")
+        if args.quick:
+            # tests: hand boxes only (the detector is the slow part), three offsets
+            offs = evaluation_real.offset_conditions()
+            res["real"] = evaluation_real.evaluate(out, box_sources=("hand",), offsets=[offs[0], offs[1], offs[-1]],
+                                                   progress=progress)
+        else:
+            res["real"] = evaluation_real.evaluate(out, progress=progress)
     if args.tune:
         if args.quick:
             res["tuning"] = tune(participants=1, grid={"l": [2000], "k": [40], "bin_width": [0.05], "normalize": [True]},
@@ -495,13 +524,14 @@ def main(args: argparse.Namespace) -> int:
             res["tuning"] += tune(participants=2, grid=TUNING_GRID_PIXELS, measures=("emd",), progress=progress)
             res["tuning"] += tune(participants=2, grid=TUNING_GRID_2D, measures=("emd",), progress=progress, signature="2d")
         print(tuning_markdown(res["tuning"]))
-    plots.kappa_boxplot(res["observing"]["kappa"], out / "kappa.png")
-    plots.distance_traces(res["observing"]["traces"], out / "distances.png")
+    if "observing" in res:
+        plots.kappa_boxplot(res["observing"]["kappa"], out / "kappa.png")
+        plots.distance_traces(res["observing"]["traces"], out / "distances.png")
+        traces = res["observing"].pop("traces")
+        (out / "traces.json").write_text(json.dumps(traces, default=float))
     res["elapsed_s"] = time.perf_counter() - t0
-    traces = res["observing"].pop("traces")
     (out / "results.json").write_text(json.dumps(res, indent=1, default=float))
-    (out / "traces.json").write_text(json.dumps(traces, default=float))
     (out / "results.md").write_text(results_markdown(res) + "\n")
-    _print_summary({**res, "observing": res["observing"]})
-    print(f"\nwrote {out / 'results.json'}, kappa.png, distances.png in {res['elapsed_s']:.0f} s")
+    _print_summary(res)
+    print(f"\nwrote {out / 'results.json'}, results.md and the plots in {res['elapsed_s']:.0f} s")
     return 0
