@@ -149,7 +149,7 @@ def test_wrong_object_mapping_is_caught(shared_data: Path) -> None:
     """Swapping the names of two people's hand boxes must make the in-box decisions disagree
     with the labels: the mapping goes through the boxes, not through ids or order."""
     clip = _clip(shared_data, realdata.PI_CLIP)
-    cond = er.Condition("hand", "inbox", er.Offset(0.0, 0.0))
+    cond = er.Condition("hand", "inbox", er.Offset(0.0, 0.0), masked=False)  # in-box ignores the image
     run = er.run_clip(clip, [cond], progress=False)
     right = er.name_decisions(run.decided[cond], clip)
     swap = {"person_4": "person_5", "person_5": "person_4"}
@@ -178,7 +178,8 @@ def test_detector_path_tracks_and_maps_by_iou(shared_data: Path) -> None:
         rng.shuffle(out)  # type: ignore[arg-type]
         return out
 
-    conds = [er.Condition("detector", "inbox", er.Offset(0.0, 0.0)), er.Condition("detector", "hitscan", er.Offset(0.0, 0.0))]
+    # unmasked frames: neither the stand-in detector nor the in-box rules look at the image
+    conds = [er.Condition("detector", m, er.Offset(0.0, 0.0), masked=False) for m in ("inbox", "hitscan")]
     run = er.run_clip(clip, conds, detect, progress=False)
     assert run.detector_runs == clip.n_frames == len(seen)  # once per frame for both conditions
     names = er.name_decisions(run.decided[conds[0]], clip)
