@@ -161,6 +161,7 @@ def test_recording_source_kinds(shared_data: Path, tmp_path: Path) -> None:
     from gazeintent.live import _default_gesture, _recording_source
     from gazeintent.sources import NeonRecording
 
+    pytest.importorskip("pupil_labs.neon_recording", reason="NeonRecording needs the neon extra")
     args = argparse.Namespace(frame_size=None, speed=None)
     neon = _recording_source(shared_data / "neon_scene_phone_clip" / "raw", args)
     assert isinstance(neon, NeonRecording) and _default_gesture(neon) == "blinks"  # format 2.3: no aperture

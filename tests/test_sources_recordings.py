@@ -18,6 +18,13 @@ from gazeintent.types import EyeEvent, EyeEventKind, Frame, GazeSample
 pytestmark = pytest.mark.timeout(120)
 
 
+@pytest.fixture(scope="module")
+def neon_extra() -> None:
+    """NeonRecording reads through pupil-labs-neon-recording; skip without the extra."""
+    pytest.importorskip("pupil_labs.neon_recording", reason="the neon extra is not installed "
+                        "(pip install 'gazeintent[neon]')")
+
+
 def _csv(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
@@ -103,7 +110,7 @@ def test_pupil_export_bad_files(shared_data: Path, tmp_path: Path) -> None:
         PupilRecording(tmp_path / "nowhere")
 
 
-def test_neon_clip_matches_csv(shared_data: Path) -> None:
+def test_neon_clip_matches_csv(shared_data: Path, neon_extra: None) -> None:
     clip = shared_data / "neon_scene_phone_clip"
     g = _csv(clip / "gaze.csv")
     fts = _csv(clip / "scene_frame_timestamps.csv")["timestamp_ns"].astype(np.int64)
@@ -126,7 +133,7 @@ def test_neon_clip_matches_csv(shared_data: Path) -> None:
     assert ts == sorted(ts)
 
 
-def test_neon_demo_blinks_and_aperture(shared_data: Path) -> None:
+def test_neon_demo_blinks_and_aperture(shared_data: Path, neon_extra: None) -> None:
     raw = shared_data / "neon_demo_recording" / "raw"
     b = _csv(shared_data / "neon_demo_recording" / "blinks.csv")
     rec = NeonRecording(raw, speed=None)
@@ -168,12 +175,11 @@ def test_order_guard_policies() -> None:
         r.admit(GazeSample(1.0, 0, 0))
 
 
-def test_neon_realtime_without_the_extra_says_what_to_install() -> None:
-    import importlib.util
+def test_neon_realtime_without_the_extra_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
 
-    if importlib.util.find_spec("pupil_labs") is not None:
-        pytest.skip("pupil-labs-realtime-api is installed here")
     from gazeintent.sources import NeonRealtime
 
-    with pytest.raises(ImportError, match=r"pip install 'gazeintent\[neon\]'"):
+    monkeypatch.setitem(sys.modules, "pupil_labs.realtime_api", None)  # as if not installed
+    with pytest.raises(ImportError, match=r"pip install 'gazeintent\[neon\]' \(package pupil-labs-realtime-api\)"):
         NeonRealtime(address="127.0.0.1")

@@ -589,7 +589,10 @@ def main(args: argparse.Namespace) -> int:
             console.print(f"[red]--source {kind} takes no argument (got {rest})[/red]")
             return 2
     except (ConnectionError, FileNotFoundError, ValueError, ImportError) as e:
-        console.print(f"[red]cannot open the source: {e}[/red]")
+        from rich.markup import escape
+
+        # escape: the message may name the extra 'gazeintent[neon]', which rich would eat as markup
+        console.print(f"[red]cannot open the source: {escape(str(e))}[/red]")
         return 1
 
     link: Any = None

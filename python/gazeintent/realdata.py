@@ -41,8 +41,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import struct
-import zlib
 from collections import OrderedDict
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -52,6 +50,7 @@ import numpy as np
 
 from gazeintent.camera import CameraIntrinsics
 from gazeintent.data_paths import shared_data_dir
+from gazeintent.sources.neon import read_neon_calibration  # one parser, shared with NeonRecording
 from gazeintent.types import Detection, GazeSample
 
 __all__ = [
@@ -157,39 +156,6 @@ def resolve_data_dir(data_dir: str | os.PathLike[str] | None = None) -> Path:
             "or place them in ../shared/data beside the repository"
         )
     return p2
-
-
-def read_neon_calibration(path: str | os.PathLike[str]) -> CameraIntrinsics:
-    """The scene camera of a Neon module from its ``calibration.bin`` (format version 1).
-
-    Layout (little-endian): u8 version, 6-byte module serial, scene K (3×3 f8), scene distortion
-    (8 f8, OpenCV rational model), scene extrinsics (4×4 f8), then K, distortion and extrinsics of
-    the right and the left eye camera, and a u32 CRC-32 of everything before it. Raises
-    ValueError on a wrong size, version or CRC.
-    """
-    raw = Path(path).read_bytes()
-    block = 9 * 8 + 8 * 8 + 16 * 8
-    expected = 1 + 6 + 3 * block + 4
-    if len(raw) != expected:
-        raise ValueError(f"{path}: {len(raw)} bytes, expected {expected} for calibration.bin v1")
-    if raw[0] != 1:
-        raise ValueError(f"{path}: calibration version {raw[0]}, only version 1 is understood")
-    (crc,) = struct.unpack("<I", raw[-4:])
-    if zlib.crc32(raw[:-4]) != crc:
-        raise ValueError(f"{path}: CRC mismatch (file damaged?)")
-    serial = raw[1:7].decode("ascii", errors="replace")
-    k = np.frombuffer(raw, "<f8", 9, 7).reshape(3, 3)
-    d = np.frombuffer(raw, "<f8", 8, 7 + 72)
-    return CameraIntrinsics(
-        fx=float(k[0, 0]),
-        fy=float(k[1, 1]),
-        cx=float(k[0, 2]),
-        cy=float(k[1, 2]),
-        width=1600,
-        height=1200,
-        dist=tuple(float(c) for c in d),
-        name=f"Neon scene camera 1600x1200, module {serial} (calibration.bin)",
-    )
 
 
 def _data_rows(path: Path) -> list[dict[str, str]]:
