@@ -12,8 +12,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
-from gazeintent.sources.neon import NEON_EXTRA_INSTALL, NeonRecording, read_neon_calibration
+from gazeintent.sources.neon import (
+    NEON_EXTRA_INSTALL,
+    NeonRecording,
+    read_neon_calibration,
+)
 from gazeintent.types import EyeEvent, EyeEventKind, Frame, GazeSample
 
 pytestmark = pytest.mark.timeout(300)
@@ -232,3 +235,25 @@ def test_events_of_the_clip_are_aperture_free(shared_data: Path, neon_extra: obj
     rec = NeonRecording(shared_data / CLIP / "raw", speed=None, frames=False)
     assert not rec.has_aperture  # data format 2.3: 14-field eye state, no eyelids
     assert not any(isinstance(i, EyeEvent) and i.kind is EyeEventKind.APERTURE for i in rec)
+
+
+def test_named_neon_camera_is_the_clips_module_only(shared_data: Path) -> None:
+    """NEON_SCENE_1600x1200 is the clip's calibration.bin rounded — and not the demo's module."""
+    from gazeintent.camera import NEON_SCENE_1600x1200 as named
+
+    clip = read_neon_calibration(shared_data / CLIP / "raw" / "calibration.bin")
+    demo = read_neon_calibration(shared_data / DEMO / "raw" / "calibration.bin")
+    for a in ("fx", "fy", "cx", "cy"):
+        assert getattr(named, a) == pytest.approx(getattr(clip, a), abs=0.01)
+    np.testing.assert_allclose(named.dist, clip.dist, rtol=1e-5, atol=1e-9)
+    assert abs(named.cx - demo.cx) > 10
+
+
+def test_a_record_file_that_does_not_fit_its_timestamps_is_refused(shared_data: Path, tmp_path: Path) -> None:
+    """Pupil Labs' reader would cut such a pair to the shorter; a 20-field eye state without its
+    .dtype file would be read as 14-field records, i.e. garbage."""
+    rec_dir = tmp_path / "demo"
+    shutil.copytree(shared_data / DEMO / "raw", rec_dir)
+    (rec_dir / "eye_state.dtype").unlink()
+    with pytest.raises(ValueError, match=r"eye_state ps1.raw: 35760 float32 values for 1788 timestamps \(want 14 each\)"):
+        NeonRecording(rec_dir)

@@ -10,9 +10,13 @@ The named defaults are the vendors' *nominal* intrinsics; a calibrated camera is
 * :data:`PUPIL_CORE_WORLD_1280x720` — Pupil Capture's built-in default for the Pupil Core world
   camera ("Pupil Cam1 ID2") at 1280×720, radial (Brown–Conrady, 5 coefficients) model
   (``default_intrinsics`` in ``pupil_src/shared_modules/camera_models.py`` of pupil-labs/pupil).
-* :data:`NEON_SCENE_1600x1200` — the scene camera of one Pupil Labs Neon module at 1600×1200 (the
-  K matrix and the OpenCV rational-model distortion read from the ``calibration.bin`` of the
-  ``neon_scene_phone_clip`` recording). Every Neon module has its own factory calibration.
+* :data:`NEON_SCENE_1600x1200` — the scene camera of *one* Pupil Labs Neon module (serial 404641)
+  at 1600×1200: the K matrix and the OpenCV rational-model distortion from the ``calibration.bin``
+  of the ``neon_scene_phone_clip`` recording, rounded. Every Neon module has its own factory
+  calibration (the ``neon_demo_recording`` module's cx is 12 px smaller), so for a recording use
+  its own: ``NeonRecording(folder).camera`` or
+  :func:`gazeintent.sources.neon.read_neon_calibration`. The constant is for code and tests that
+  need *a* Neon-like camera without a recording at hand.
 * :data:`LUND2013_SCREEN` — the screen set-up of the Lund 2013 data (1024×768 px on a 0.38×0.30 m
   screen at 0.67 m): a screen seen from the eye is exactly a pinhole camera with
   ``fx = distance·width_px/width_m`` and the principal point at the screen centre.
@@ -268,7 +272,8 @@ PUPIL_CORE_WORLD_1280x720 = CameraIntrinsics(
     name="Pupil Core world camera (Pupil Cam1 ID2) 1280x720, Pupil Capture default intrinsics",
 )
 
-# Neon scene camera (one module's factory calibration, neon_scene_phone_clip/raw/calibration.bin).
+# Neon scene camera: one module's factory calibration (neon_scene_phone_clip/raw/calibration.bin,
+# module 404641), rounded. Not another module's: read a recording's own calibration.bin.
 NEON_SCENE_1600x1200 = CameraIntrinsics(
     fx=889.71,
     fy=889.47,
@@ -277,7 +282,7 @@ NEON_SCENE_1600x1200 = CameraIntrinsics(
     width=1600,
     height=1200,
     dist=(-0.131145, 0.108919, -0.000152355, -0.000252984, -2.80165e-05, 0.171518, 0.0501765, 0.025575),
-    name="Pupil Labs Neon scene camera 1600x1200 (one module's factory calibration)",
+    name="Pupil Labs Neon scene camera 1600x1200 (module 404641's factory calibration, rounded)",
 )
 
 # Lund 2013 (Andersson et al. 2017): SMI Hi-Speed 1250, 1024x768 px, 0.38x0.30 m, 0.67 m away.

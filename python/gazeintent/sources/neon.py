@@ -60,12 +60,12 @@ from gazeintent.sources.base import (
 from gazeintent.types import EyeEvent, EyeEventKind, Frame, GazeSample
 
 __all__ = [
-    "NeonRecording",
-    "NeonRealtime",
+    "NEON_EXTRA_INSTALL",
     "NeonFixation",
+    "NeonRealtime",
+    "NeonRecording",
     "NeonSaccade",
     "read_neon_calibration",
-    "NEON_EXTRA_INSTALL",
 ]
 
 log = logging.getLogger(__name__)
@@ -155,37 +155,44 @@ class NeonSaccade:
 
 def _neon_recording_module() -> Any:
     try:
-        import pupil_labs.neon_recording as nr  # noqa: PLC0415 (optional extra, imported lazily)
+        import pupil_labs.neon_recording as nr  # the optional extra, imported lazily
     except ImportError as e:
         raise _missing_extra("NeonRecording", "pupil-labs-neon-recording") from e
     return nr
 
 
-def _record_size(raw_dir: Path, basename: str) -> int:
-    """Bytes per gaze sample: from ``<basename>.dtype`` when present (as Pupil Labs' reader
-    looks it up), else float32 x, y."""
+def _record_size(raw_dir: Path, basename: str, fallback: int) -> int:
+    """Bytes per sample of a ``.raw`` stream: from ``<basename>.dtype`` when present (where
+    Pupil Labs' reader looks it up), else the reader's fallback layout."""
     import ast
 
     f = raw_dir / f"{basename}.dtype"
     if f.is_file():
         return np.dtype([(str(n), t) for n, t in ast.literal_eval(f.read_text())]).itemsize
-    return 8
+    return fallback
 
 
-def _check_gaze_files(raw_dir: Path) -> None:
-    """Every gaze data file must hold one sample per timestamp: Pupil Labs' reader cuts a
-    mismatched pair to the shorter one without a word, which would hide a damaged file."""
-    pairs = [(raw_dir / "gaze_200hz.raw", raw_dir / "gaze_200hz.time", "gaze_200hz")]
-    pairs += [(r, r.with_suffix(".time"), "gaze") for r in raw_dir.glob("gaze ps*.raw")]
-    for raw, tfile, basename in pairs:
-        if not (raw.is_file() and tfile.is_file()):
-            continue
-        size = _record_size(raw_dir, basename)
-        n_t = tfile.stat().st_size // 8
-        n_bytes = raw.stat().st_size
-        if n_bytes != size * n_t:
-            raise ValueError(f"{raw}: {n_bytes // 4} float32 values for {n_t} timestamps "
-                             f"(want {size // 4} each)")
+# Streams whose data file must hold one record per timestamp, with the record size Pupil Labs'
+# reader assumes without a .dtype file (gaze: float32 x, y; eye_state: 14 float32, format 2.3).
+_CHECKED_STREAMS = {"gaze": 8, "eye_state": 14 * 4}
+
+
+def _check_record_files(raw_dir: Path) -> None:
+    """Every gaze / eye-state data file must hold one record per timestamp. Pupil Labs' reader
+    cuts a mismatched pair to the shorter one without a word, which would hide a damaged file
+    (or a 20-field eye state read with the 14-field layout)."""
+    for stream, fallback in _CHECKED_STREAMS.items():
+        pairs = [(raw_dir / f"{stream}_200hz.raw", raw_dir / f"{stream}_200hz.time", f"{stream}_200hz")]
+        pairs += [(r, r.with_suffix(".time"), stream) for r in sorted(raw_dir.glob(f"{stream} ps*.raw"))]
+        for raw, tfile, basename in pairs:
+            if not (raw.is_file() and tfile.is_file()):
+                continue
+            size = _record_size(raw_dir, basename, fallback)
+            n_t = tfile.stat().st_size // 8
+            n_bytes = raw.stat().st_size
+            if n_bytes != size * n_t:
+                raise ValueError(f"{raw}: {n_bytes // 4} float32 values for {n_t} timestamps "
+                                 f"(want {size // 4} each)")
 
 
 class _PartVideo:
@@ -204,7 +211,7 @@ class _PartVideo:
     def image(self, j: int) -> np.ndarray:
         """Frame ``j`` of this part as BGR uint8."""
         if self._reader is None:
-            import pupil_labs.video as plv  # noqa: PLC0415 (comes with the neon extra)
+            import pupil_labs.video as plv  # comes with the neon extra
 
             self._reader = plv.Reader(self.path)
         img = np.ascontiguousarray(self._reader[j].bgr)
@@ -248,15 +255,18 @@ class NeonRecording(ReplaySource):
         if not has_200hz and not any(self.path.glob("gaze ps*.raw")):
             raise FileNotFoundError(f"{self.path}: no 'gaze ps<N>.raw' nor 'gaze_200hz.raw' "
                                     "(is this a Neon native recording folder?)")
-        _check_gaze_files(self.path)
+        _check_record_files(self.path)
         nr = _neon_recording_module()
-        from pupil_labs.neon_recording.utils import find_sorted_multipart_files  # noqa: PLC0415
+        from pupil_labs.neon_recording.utils import find_sorted_multipart_files
 
         self.native = nr.open(self.path)
         self.parts = [g.stem[len("gaze "):] for g, _ in find_sorted_multipart_files(self.path, "gaze")]
         self.gaze_file = "gaze_200hz.raw" if has_200hz else "gaze ps<N>.raw"
 
-        gaze_ts = self.native.gaze
+        try:
+            gaze_ts = self.native.gaze
+        except self.native.SensorError as e:
+            raise ValueError(f"{self.path}: Pupil Labs' reader cannot read the gaze: {e.__cause__ or e}") from e
         t_ns = np.asarray(gaze_ts.time, dtype=np.int64)
         check_sorted(f"{self.path}: gaze ({self.gaze_file})", t_ns.tolist())
         xy = np.asarray(gaze_ts.point)
