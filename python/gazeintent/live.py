@@ -598,6 +598,7 @@ def main(args: argparse.Namespace) -> int:
             console.print(f"[red]--source {escape(kind)} takes no argument (got {escape(str(rest))})[/red]")
             return 2
     except (ConnectionError, FileNotFoundError, ValueError, ImportError) as e:
+        # escape: the message may name the extra 'gazeintent[neon]', which rich would eat as markup
         console.print(f"[red]cannot open the source: {escape(str(e))}[/red]")
         return 1
 
