@@ -186,36 +186,117 @@ def test_fixed_frame_size_without_frames(synthetic_standin: PupilCaptureStandIn)
         PupilCapture(port=synthetic_standin.remote_port, topics=("gaze.",))
 
 
+def _reading(src: PupilCapture, cond: Callable[[], bool], sink: list[Any]) -> Callable[[], bool]:
+    """A ``wait_until`` condition that keeps reading (where heartbeats run when not threaded) and
+    keeps what it reads in ``sink``."""
+
+    def check() -> bool:
+        it = src.read(0.02)
+        if it is not None:
+            sink.append(it)
+        return cond()
+
+    return check
+
+
+def _gaze_count(items: list[Any], after: float = -math.inf) -> int:
+    return sum(isinstance(i, GazeSample) and i.timestamp > after for i in items)
+
+
 @pytest.mark.parametrize("threaded", [False, True])
 def test_capture_restart_reconnects_and_reports_gap(threaded: bool) -> None:
     tl = synthetic_timeline(3.0, _still, frame_size=(160, 120))
     standin = PupilCaptureStandIn(tl, loop=True).start()
     src = PupilCapture(port=standin.remote_port, heartbeat_interval=0.1, heartbeat_timeout=0.3, threaded=threaded)
-
-    def reading(cond: Callable[[], bool]) -> Callable[[], bool]:  # the consumer keeps reading (that is where heartbeats run when not threaded)
-        def check() -> bool:
-            src.read(0.02)
-            return cond()
-        return check
-
+    items: list[Any] = []
     try:
-        before = _collect(src, lambda it: sum(isinstance(i, GazeSample) for i in it) >= 20)
+        items += _collect(src, lambda it: _gaze_count(it) >= 20)
         standin.stop()
-        assert wait_until(reading(lambda: src.status.state == "reconnecting"), timeout=10)
+        t_stop = standin.pupil_time()  # the same stand-in comes back with its clock still running
+        assert wait_until(_reading(src, lambda: src.status.state == "reconnecting", items), timeout=10)
         assert src.status.current_gap > 0
         standin.start()  # same ports, clock still running
-        assert wait_until(reading(lambda: src.status.reconnects == 1), timeout=10)
-        while src.read(0.01) is not None:  # what was queued before the restart
-            pass
-        after = _collect(src, lambda it: sum(isinstance(i, GazeSample) for i in it) >= 20)
+        assert wait_until(_reading(src, lambda: src.status.reconnects == 1, items), timeout=10)
+        # Separate "after the restart" by timestamp, not by waiting for a silence: the stream
+        # never pauses for long, so a loop that drains until read() returns None may never end.
+        items += _collect(src, lambda it: _gaze_count(items + it, after=t_stop) >= 20)
         st = src.status
     finally:
         src.close()
         standin.stop()
     assert st.state == "connected" and len(st.gaps) == 1 and st.gaps[0] > 0
-    g_before = [i.timestamp for i in before if isinstance(i, GazeSample)]
-    g_after = [i.timestamp for i in after if isinstance(i, GazeSample)]
-    assert len(g_after) >= 20 and min(g_after) > max(g_before)
+    assert st.epochs == [] and st.timestamp_shift == 0.0  # the clock kept running: nothing re-based
+    g = [i.timestamp for i in items if isinstance(i, GazeSample)]
+    assert g == sorted(g) and _gaze_count(items, after=t_stop) >= 20
+    assert st.dropped.get("out_of_order", 0) == 0
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_restarted_capture_with_its_clock_near_zero_starts_a_new_epoch(threaded: bool) -> None:
+    """A new Capture on the same Pupil Remote port whose clock starts at 0 (the old one was at
+    ~1000): gaze flows again at once, re-based onto the old timeline, nothing is dropped."""
+    first = PupilCaptureStandIn(synthetic_timeline(3.0, _still, frame_size=(160, 120), t0=1000.0), loop=True).start()
+    src = PupilCapture(port=first.remote_port, heartbeat_interval=0.1, heartbeat_timeout=0.3, threaded=threaded)
+    second: PupilCaptureStandIn | None = None
+    items: list[Any] = []
+    try:
+        items += _collect(src, lambda it: _gaze_count(it) >= 20)
+        first.stop()
+        assert wait_until(_reading(src, lambda: src.status.state == "reconnecting", items), timeout=10)
+        n_old = len(items)
+        second = PupilCaptureStandIn(synthetic_timeline(3.0, _still, frame_size=(160, 120)), port=first.remote_port,
+                                     loop=True).start()
+        assert wait_until(_reading(src, lambda: src.status.reconnects == 1, items), timeout=10)
+        epoch = src.status.epochs[0]
+        # 1 s of the new Capture's clock from the re-sync: its gaze must be here
+        items += _collect(src, lambda it: any(isinstance(i, GazeSample) and i.timestamp - epoch.shift >= epoch.tracker_time + 1.0
+                                              for i in it))
+        st = src.status
+    finally:
+        src.close()
+        first.stop()
+        if second is not None:
+            second.stop()
+    assert len(st.epochs) == 1 and st.reconnects == 1
+    assert 990.0 < epoch.jump < 1010.0 and epoch.gap > 0 and epoch.index == 1
+    assert st.timestamp_shift == epoch.shift and epoch.time == pytest.approx(epoch.tracker_time + epoch.shift)
+    old = [i.timestamp for i in items[:n_old] if isinstance(i, GazeSample)]
+    new = [i.timestamp for i in items[n_old:] if isinstance(i, GazeSample)]
+    assert all(t >= 1000.0 for t in old + new)  # the new clock's samples live on the old timeline
+    assert old + new == sorted(old + new)
+    raw_new = [t - epoch.shift for t in new]
+    assert raw_new and min(raw_new) < 3.0  # they are the new Capture's samples (its clock starts at 0)
+    first_second = [t for t in raw_new if epoch.tracker_time <= t < epoch.tracker_time + 1.0]
+    # gaze flows within 1 s of the re-sync on the new clock, and keeps flowing (200 Hz published)
+    assert first_second and first_second[0] < epoch.tracker_time + 1.0 and len(first_second) >= 50
+    # re-based in real time: the outage is a gap of positive length, not hundreds of seconds
+    assert 0.0 < min(new) - max(old) < 30.0
+    assert st.dropped.get("out_of_order", 0) == 0  # before: every sample for ~1000 s
+
+
+def test_a_clock_set_back_by_another_client_starts_a_new_epoch() -> None:
+    """Another client sends ``T 5`` while we stream: the data goes back ~1000 s without any
+    reconnect; the source re-checks the clock at once and re-bases."""
+    standin = PupilCaptureStandIn(synthetic_timeline(3.0, _still, frame_size=(160, 120), t0=1000.0), loop=True,
+                                  wait_for_subscriber=True).start()
+    src = PupilCapture(port=standin.remote_port, heartbeat_interval=0.5, heartbeat_timeout=1.0)
+    items: list[Any] = []
+    try:
+        items += _collect(src, lambda it: _gaze_count(it) >= 20)
+        assert request(standin.remote_port, "T 5.0") == "Timesync successful."
+        assert wait_until(_reading(src, lambda: len(src.status.epochs) == 1, items), timeout=10)
+        epoch = src.status.epochs[0]
+        items += _collect(src, lambda it: _gaze_count(it, after=epoch.time) >= 100)
+        st = src.status
+    finally:
+        src.close()
+        standin.stop()
+    assert 990.0 < epoch.jump < 1010.0 and epoch.gap == 0.0 and st.reconnects == 0
+    g = [i.timestamp for i in items if isinstance(i, GazeSample)]
+    assert g == sorted(g) and _gaze_count(items, after=epoch.time) >= 100
+    assert 0.0 < epoch.tracker_time < 50.0  # the clock the other client set
+    # only what arrived between the T and the clock check is lost (< 1 s of 200 Hz gaze)
+    assert st.dropped.get("out_of_order", 0) < 200
 
 
 def _raw_publisher(standin: PupilCaptureStandIn) -> zmq.Socket:

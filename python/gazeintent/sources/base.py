@@ -29,6 +29,7 @@ from gazeintent.types import EyeEvent, Frame, GazeSample
 
 __all__ = [
     "Item",
+    "ClockEpoch",
     "SourceStatus",
     "GazeSource",
     "ReplaySource",
@@ -58,6 +59,30 @@ def item_kind(item: Item) -> Literal["frame", "gaze", "eye"]:
     raise TypeError(f"not a source item: {type(item).__name__}")
 
 
+@dataclass(frozen=True)
+class ClockEpoch:
+    """The tracker's clock went backwards (a restarted tracker, or another client set its clock):
+    from here on the source adds ``shift`` seconds to the tracker's timestamps so the stream it
+    delivers keeps increasing.
+
+    ``index`` counts epochs from 1 (the clock of the first connection is epoch 0);
+    ``tracker_time`` is the tracker's own clock when the jump was measured and ``time`` the same
+    instant on the delivered timeline (``tracker_time + shift``); ``jump`` is how far the clock
+    went back (seconds, > 0); ``gap`` the outage the epoch follows (0 when the clock jumped
+    without a reconnect); ``wall_time`` is ``time.time()`` at detection. A consumer that records
+    the stream should record these too: delivered timestamps of epoch ``k`` are tracker time
+    + ``shift``, not tracker time.
+    """
+
+    index: int
+    tracker_time: float
+    time: float
+    jump: float
+    shift: float
+    gap: float
+    wall_time: float
+
+
 @dataclass
 class SourceStatus:
     """A snapshot of a source's health, for a status line or a log.
@@ -65,7 +90,9 @@ class SourceStatus:
     ``state`` is one of ``connecting``, ``connected``, ``reconnecting``, ``playing``,
     ``finished``, ``closed``. ``gaps`` lists the length in seconds of each outage that has
     ended (connection lost → data flowing again); ``current_gap`` is the length of the outage
-    in progress (0 when connected).
+    in progress (0 when connected). ``epochs`` lists every backwards jump of the tracker's
+    clock the source re-based (:class:`ClockEpoch`, oldest first); ``timestamp_shift`` is the
+    offset currently added to the tracker's timestamps (0 until the first epoch).
     """
 
     state: str
@@ -76,6 +103,8 @@ class SourceStatus:
     current_gap: float = 0.0
     reconnects: int = 0
     detail: str = ""
+    epochs: list[ClockEpoch] = field(default_factory=list)
+    timestamp_shift: float = 0.0
 
     @property
     def dropped_total(self) -> int:
@@ -138,6 +167,10 @@ class OrderGuard:
             return False
         self._last[kind] = item.timestamp
         return True
+
+    def last(self, kind: str) -> float | None:
+        """The last admitted timestamp of ``kind`` (``"frame"``, ``"gaze"``, ``"eye"``), if any."""
+        return self._last.get(kind)
 
     def reset(self) -> None:
         """Forget the last timestamps (after the tracker's clock was reset on purpose)."""

@@ -16,9 +16,26 @@ them at once.
 Liveness: every ``heartbeat_interval`` the socket owner sends ``t`` on its REQ socket. No answer
 within ``heartbeat_timeout`` means Capture is gone: the REQ socket is thrown away (a REQ socket
 that missed its reply is stuck in the send-receive lockstep) and recreated; the state becomes
-``reconnecting`` until Pupil Remote answers ``SUB_PORT`` again, then the SUB socket is
-reconnected (Capture may come back with new backbone ports), the clock re-synchronised, and the
-outage length appended to ``status.gaps``.
+``reconnecting`` until Pupil Remote answers ``SUB_PORT`` again; then the clock is
+re-synchronised with ``t`` at once, the SUB socket is reconnected if Capture came back with a new
+backbone port (on the same port ZMQ has already reconnected it, and replacing it would only lose
+messages while the new subscription propagates), and the outage length is appended to
+``status.gaps``.
+
+Clock epochs: a restarted Capture, or one whose clock another client set with ``T``, may count
+from near 0 again. Its timestamps would then all be older than the last delivered one, and the
+ordering contract (``base.OrderGuard``) would drop every item until the new clock passed the
+old. Instead, every ``t`` reply is compared with the clock offset measured before: when the
+Pupil clock went back by more than ``EPOCH_TOLERANCE`` (plus the round trip), a new *epoch*
+starts and ``clock offset before − clock offset now`` is added to every later timestamp. The
+delivered stream thus stays on the first connection's timeline, in real time: the outage shows
+as a gap of its true length (not squeezed to one sample period), so durations that span it
+(a closure, a dwell) stay right. Each epoch is logged and listed in ``status.epochs``
+(:class:`~gazeintent.sources.base.ClockEpoch`); ``status.timestamp_shift`` is the offset in
+force. A backwards jump seen in the data while connected (another client's ``T``) triggers the
+clock check at once instead of at the next heartbeat; a message stamped by the old clock that
+arrives after the switch (it is later than the new clock can be) keeps the old offset. Forward
+jumps are not re-based (they keep the order; they are logged).
 
 Robustness: a malformed message (wrong number of parts, undecodable msgpack, a payload that is
 not a map, missing/ill-typed/non-finite fields, an undecodable image) is dropped with a logged,
@@ -35,19 +52,37 @@ import os
 import queue
 import threading
 import time
+from dataclasses import replace
 from typing import Any
 
 import msgpack
 import numpy as np
 import zmq
 
-from gazeintent.sources.base import DropCounter, EndOfStream, GazeSource, Item, OrderGuard, SourceStatus, item_kind
+from gazeintent.sources.base import (
+    ClockEpoch,
+    DropCounter,
+    EndOfStream,
+    GazeSource,
+    Item,
+    OrderGuard,
+    SourceStatus,
+    item_kind,
+)
 from gazeintent.sources.coords import check_frame_size, norm_to_pixel
 from gazeintent.types import EyeEvent, EyeEventKind, Frame, GazeSample
 
-__all__ = ["PupilCapture", "PupilRemote", "decode_frame", "parse_gaze", "parse_blink"]
+__all__ = ["PupilCapture", "PupilRemote", "decode_frame", "parse_gaze", "parse_blink", "EPOCH_TOLERANCE"]
 
 log = logging.getLogger(__name__)
+
+#: A backwards step of the Pupil clock (seconds, beyond the ``t`` round trip) that starts a new
+#: clock epoch. Smaller steps are estimate jitter, or too small to matter: items older than the
+#: last delivered are dropped as ``out_of_order`` for at most that long.
+EPOCH_TOLERANCE = 0.25
+#: An item stamped this much later than the current Pupil clock cannot come from it: it is a
+#: straggler of the previous epoch and keeps that epoch's offset.
+_STRAGGLER_SLACK = 0.1
 
 
 class MalformedMessage(ValueError):
@@ -248,6 +283,11 @@ class PupilCapture(GazeSource):
         self._gap_start: float | None = None
         self._reconnects = 0
         self._state = "connecting"
+        self._syncing = False  # reconnecting: SUB_PORT answered, waiting for the 't' re-sync
+        self._new_sub_port = 0
+        self._shift = 0.0  # added to Pupil timestamps (current clock epoch)
+        self._prev_shift: float | None = None  # the previous epoch's, for its stragglers
+        self._epochs: list[ClockEpoch] = []
 
         # Handshake, in the caller's thread so a wrong port fails right here.
         remote = PupilRemote(self._ctx, host, port, connect_timeout)
@@ -266,7 +306,7 @@ class PupilCapture(GazeSource):
         self._remote = remote
         self._sub = self._open_sub()
         self._state = "connected"
-        self._frame_slot: tuple[dict[str, Any], bytes] | None = None
+        self._frame_slot: tuple[dict[str, Any], bytes, float] | None = None
         self._frame_cv = threading.Condition()
         # The decoder wakes a receiver blocked in zmq poll through this inproc pair.
         self._wake_url = f"inproc://gazeintent-pupil-frames-{id(self)}"
@@ -318,15 +358,46 @@ class PupilCapture(GazeSource):
         return sub
 
     def pupil_time(self) -> float:
-        """Current Pupil time estimated from the local clock and the last synchronisation."""
-        return time.monotonic() + self.clock_offset
+        """Current Pupil time on the timeline of the delivered timestamps (the tracker's clock
+        plus ``status.timestamp_shift``), estimated from the local clock and the last ``t``."""
+        return time.monotonic() + self.clock_offset + self._shift
+
+    def _shift_for(self, tracker_ts: Any) -> float:
+        """The offset to add to an item stamped ``tracker_ts`` by the tracker (see module doc)."""
+        if (self._prev_shift is not None and isinstance(tracker_ts, (int, float))
+                and tracker_ts > time.monotonic() + self.clock_offset + _STRAGGLER_SLACK):
+            return self._prev_shift
+        return self._shift
+
+    def _check_clock(self, tracker_now: float, offset: float, rtt: float) -> None:
+        """Compare a fresh clock offset with the previous one; start an epoch if the clock went back."""
+        jump = offset - self.clock_offset
+        self.clock_offset = offset
+        if jump < -(EPOCH_TOLERANCE + rtt):
+            self._prev_shift = self._shift
+            self._shift -= jump
+            gap = 0.0 if self._gap_start is None else time.monotonic() - self._gap_start
+            epoch = ClockEpoch(index=len(self._epochs) + 1, tracker_time=tracker_now, time=tracker_now + self._shift,
+                               jump=-jump, shift=self._shift, gap=gap, wall_time=time.time())
+            self._epochs.append(epoch)
+            log.warning("Pupil clock went back %.3f s%s: clock epoch %d, timestamps re-based by %+.3f s "
+                        "so that they keep increasing", -jump, " across the reconnect" if gap else "",
+                        epoch.index, self._shift)
+        elif jump > EPOCH_TOLERANCE + rtt:
+            log.info("Pupil clock jumped forward %.3f s (timestamps follow it)", jump)
 
     # -- receiving --------------------------------------------------------------------
-    def _emit(self, item: Item) -> None:
+    def _emit(self, item: Item, shift: float = 0.0) -> None:
+        if shift:
+            item = replace(item, timestamp=item.timestamp + shift)
+        kind = item_kind(item)
         with self._guard_lock:
             ok = self._guard.admit(item)
+            last = self._guard.last(kind)
         if not ok:
-            self._drops.drop("out_of_order", f"{item_kind(item)} timestamp {item.timestamp!r} went backwards")
+            self._drops.drop("out_of_order", f"{kind} timestamp {item.timestamp!r} went backwards")
+            if last is not None and last - item.timestamp > EPOCH_TOLERANCE and self._state == "connected":
+                self._next_beat = 0.0  # maybe the clock was set back: check it now, not at the next beat
             return
         try:
             self._queue.put_nowait(item)
@@ -362,7 +433,8 @@ class PupilCapture(GazeSource):
                 raise MalformedMessage("part_count", f"{topic}: {len(parts)} parts, gaze has 2")
             if self._frame_size is None:
                 raise MalformedMessage("no_frame_size", "gaze before the first world frame (set frame_size=)")
-            self._emit(parse_gaze(payload, self._frame_size))
+            gaze = parse_gaze(payload, self._frame_size)
+            self._emit(gaze, self._shift_for(gaze.timestamp))
         elif topic.startswith("frame.world"):
             if len(parts) != 3:
                 raise MalformedMessage("part_count", f"{topic}: {len(parts)} parts, want 3 (image as the third)")
@@ -372,7 +444,8 @@ class PupilCapture(GazeSource):
             with self._frame_cv:
                 if self._frame_slot is not None:
                     self._drops.drop("frame_skipped", "decoder busy; newer frame replaces it")
-                self._frame_slot = (payload, bytes(parts[2]))
+                # the epoch is decided now, on arrival: the decoder may run after a clock switch
+                self._frame_slot = (payload, bytes(parts[2]), self._shift_for(payload.get("timestamp")))
                 self._frame_cv.notify()
         elif topic.startswith("blinks"):
             ev = parse_blink(payload)
@@ -384,7 +457,7 @@ class PupilCapture(GazeSource):
                 if not self._blink_open:
                     raise MalformedMessage("unpaired_blink", "offset without an onset")
                 self._blink_open = False
-            self._emit(ev)
+            self._emit(ev, self._shift_for(ev.timestamp))
         else:
             self._received["other"] += 1
 
@@ -401,8 +474,9 @@ class PupilCapture(GazeSource):
                     slot, self._frame_slot = self._frame_slot, None
                 if slot is None:
                     continue
+                payload, data, shift = slot
                 try:
-                    self._emit(decode_frame(*slot))
+                    self._emit(decode_frame(payload, data), shift)
                 except MalformedMessage as e:
                     self._drops.drop(e.reason, str(e))
                 except Exception as e:
@@ -447,11 +521,26 @@ class PupilCapture(GazeSource):
             self._last_heard = now
             if cmd == "t":
                 try:
-                    self.clock_offset = float(reply) - (sent + now) / 2.0
+                    tracker_now = float(reply)
                 except ValueError:
                     self._drops.drop("bad_reply", f"'t' answered {reply!r}")
+                else:
+                    if math.isfinite(tracker_now):
+                        self._check_clock(tracker_now, tracker_now - (sent + now) / 2.0, now - sent)
+                    else:
+                        self._drops.drop("bad_reply", f"'t' answered {reply!r}")
+                if self._syncing:
+                    self._syncing = False
+                    self._reconnected()
             elif cmd == "SUB_PORT":
-                self._reconnected(reply)
+                try:
+                    self._new_sub_port = self._port_reply(reply, "SUB_PORT")
+                except ConnectionError as e:
+                    self._drops.drop("bad_reply", str(e))
+                else:
+                    # Re-sync the clock before any new data is judged: send 't' right away.
+                    self._syncing = True
+                    self._next_beat = now
         if self._pending is not None and now - self._pending[1] > self.heartbeat_timeout:
             # Capture is gone (or the reply was lost): a REQ without its reply is stuck.
             self._poller.unregister(self._remote.sock)
@@ -459,12 +548,13 @@ class PupilCapture(GazeSource):
             self._remote.sock.setsockopt(zmq.RCVTIMEO, -1)
             self._poller.register(self._remote.sock, zmq.POLLIN)
             self._pending = None
+            self._syncing = False
             if self._state == "connected":
                 self._state = "reconnecting"
                 self._gap_start = self._last_heard
                 log.warning("Pupil Capture at %s:%d stopped answering; reconnecting", self.host, self.port)
         if self._pending is None and now >= self._next_beat:
-            cmd = "t" if self._state == "connected" else "SUB_PORT"
+            cmd = "t" if self._state == "connected" or self._syncing else "SUB_PORT"
             try:
                 self._remote.sock.send_string(cmd, zmq.NOBLOCK)
                 self._pending = (cmd, now)
@@ -472,17 +562,15 @@ class PupilCapture(GazeSource):
                 pass
             self._next_beat = now + self.heartbeat_interval
 
-    def _reconnected(self, reply: str) -> None:
-        try:
-            port = self._port_reply(reply, "SUB_PORT")
-        except ConnectionError as e:
-            self._drops.drop("bad_reply", str(e))
-            return
-        self._poller.unregister(self._sub)
-        self._sub.close(0)
-        self.sub_port = port
-        self._sub = self._open_sub()
-        self._poller.register(self._sub, zmq.POLLIN)
+    def _reconnected(self) -> None:
+        """Pupil Remote answered SUB_PORT and ``t`` again: back to ``connected``."""
+        port = self._new_sub_port
+        if port != self.sub_port:
+            self._poller.unregister(self._sub)
+            self._sub.close(0)
+            self.sub_port = port
+            self._sub = self._open_sub()
+            self._poller.register(self._sub, zmq.POLLIN)
         gap = time.monotonic() - (self._gap_start if self._gap_start is not None else time.monotonic())
         self._gaps.append(gap)
         self._gap_start = None
@@ -545,5 +633,5 @@ class PupilCapture(GazeSource):
         state = "closed" if self._closed else self._state
         return SourceStatus(state=state, connected=state == "connected", received=dict(self._received),
                             dropped=self._drops.snapshot(), gaps=list(self._gaps), current_gap=gap,
-                            reconnects=self._reconnects,
+                            reconnects=self._reconnects, epochs=list(self._epochs), timestamp_shift=self._shift,
                             detail=f"Pupil Capture {self.version} at {self.host}:{self.port}, SUB_PORT {self.sub_port}")

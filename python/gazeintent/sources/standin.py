@@ -448,7 +448,11 @@ class PupilCaptureStandIn:
                 time.sleep(0.05)  # PUB→XSUB connect
             wall0 = time.monotonic()
             first = self.timeline[self._pos].t + self._cycle * self._span + self._shift
+            shift_seen = self._shift
             while not self._stop.is_set():
+                if self._shift != shift_seen:  # a client's T moved the clock: keep the pace, not the old schedule
+                    first += self._shift - shift_seen
+                    shift_seen = self._shift
                 if self._pos >= len(self.timeline):
                     if not self.loop:
                         self.finished.set()
