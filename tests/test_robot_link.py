@@ -85,7 +85,7 @@ def test_use_loopback_respects_an_existing_setting(monkeypatch: pytest.MonkeyPat
     uri = use_loopback()
     assert uri == "file://" + loopback_config_path() and os.path.isfile(loopback_config_path())
     text = open(loopback_config_path()).read()
-    assert '<NetworkInterface name="lo"/>' in text and "<AllowMulticast>false</AllowMulticast>" in text
+    assert '<NetworkInterface address="127.0.0.1"/>' in text and "<AllowMulticast>false</AllowMulticast>" in text
     assert '<Peer address="127.0.0.1"/>' in text
 
 

@@ -467,6 +467,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "or blink events when the recording has no aperture)")
     parser.add_argument("--robot", default="none", choices=("none", "auto", "dds", "rclpy"),
                         help="robot link backend (default none: selections are only shown/recorded)")
+    parser.add_argument("--localhost", action="store_true",
+                        help="robot link on this machine only (DDS over loopback), whatever ROS_* / CYCLONEDDS_URI say")
     parser.add_argument("--picks", type=Path, default=None,
                         help="pick configuration TOML (trajectories per object); without it no robot motion")
     parser.add_argument("--record", type=Path, default=None, metavar="BAG", help="record the session to a rosbag2 bag")
@@ -619,12 +621,13 @@ def main(args: argparse.Namespace) -> int:
             from gazeintent.robot import PickExecutor, load_pick_config, make_link
 
             config = load_pick_config(args.picks)
-            link = make_link(args.robot if args.robot != "none" else config.backend, config.topics)
+            link = make_link(args.robot if args.robot != "none" else config.backend, config.topics,
+                             localhost=args.localhost)
             executor = PickExecutor(config, link)
         elif args.robot != "none":
             from gazeintent.robot import make_link
 
-            link = make_link(args.robot)
+            link = make_link(args.robot, localhost=args.localhost)
         writer = None
         if args.record is not None:
             from gazeintent.recording import BagWriter

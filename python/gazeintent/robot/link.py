@@ -108,15 +108,21 @@ def ros_domain_id() -> int:
 
 
 def loopback_config_path() -> str:
-    """Path of the shipped loopback-only Cyclone DDS configuration (``cyclonedds_loopback.xml``)."""
+    """Path of the shipped loopback-only Cyclone DDS configuration (``cyclonedds_loopback.xml``).
+
+    It holds the same settings as ``--localhost`` / ``make_link(..., localhost=True)``; gazeintent
+    itself does not need it any more. It is for other Cyclone DDS programs that should join
+    gazeintent over loopback (``CYCLONEDDS_URI=file://<this path>``).
+    """
     return str(resources.files("gazeintent.robot").joinpath("cyclonedds_loopback.xml"))
 
 
 def use_loopback(force: bool = False) -> str:
     """Point Cyclone DDS at the shipped loopback config unless ``CYCLONEDDS_URI`` is already set.
 
-    Must run before the first DDS participant of the process is created (Cyclone reads the
-    variable once). Returns the value of ``CYCLONEDDS_URI`` in effect afterwards.
+    Kept for scripts written before ``localhost=True``; prefer that (or ``--localhost``), which
+    also holds when ``CYCLONEDDS_URI`` is set. Must run before the first DDS participant of the
+    domain is created. Returns the value of ``CYCLONEDDS_URI`` in effect afterwards.
     """
     if force or not os.environ.get("CYCLONEDDS_URI"):
         os.environ["CYCLONEDDS_URI"] = "file://" + loopback_config_path()
@@ -311,13 +317,33 @@ def rclpy_available() -> bool:
     return importlib.util.find_spec("rclpy") is not None
 
 
+def rclpy_discovery_env(env: dict[str, str] | os._Environ[str], localhost: bool = False) -> dict[str, str]:
+    """Variables to set before rclpy initialises so that it discovers as the ``dds`` backend does.
+
+    rcl reads ROS_LOCALHOST_ONLY (Humble) and ROS_AUTOMATIC_DISCOVERY_RANGE (Jazzy and later)
+    itself; what differs is the default (this machine only, see ``dds_link.DEFAULT_DISCOVERY_RANGE``)
+    and ``localhost``. Nothing is returned when CYCLONEDDS_URI or a ROS discovery variable already
+    decides (and ``localhost`` is false).
+    """
+    if localhost:
+        return {"ROS_LOCALHOST_ONLY": "1", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    decided = ("CYCLONEDDS_URI", "ROS_LOCALHOST_ONLY", "ROS_AUTOMATIC_DISCOVERY_RANGE")
+    if any(env.get(k, "").strip() for k in decided):
+        return {}
+    if env.get("ROS_STATIC_PEERS", "").strip():  # Humble has no static peers; Jazzy keeps them with LOCALHOST
+        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    return {"ROS_LOCALHOST_ONLY": "1", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+
 def make_link(
     backend: str = "auto", topics: LinkTopics | None = None, domain_id: int | None = None,
-    node_name: str = "gazeintent",
+    node_name: str = "gazeintent", localhost: bool = False,
 ) -> RobotLink:
     """Create a robot link: ``auto`` (rclpy if importable, else dds), ``dds``, ``rclpy`` or ``none``.
 
-    ``domain_id`` defaults to ROS_DOMAIN_ID (0 when unset).
+    ``domain_id`` defaults to ROS_DOMAIN_ID (0 when unset). Discovery follows the ROS 2
+    environment (this machine only when nothing is set; docs/robot.md); ``localhost=True``
+    (``--localhost``) keeps the link on this machine whatever the environment says.
     """
     if backend not in BACKENDS:
         raise LinkError(f"unknown robot link backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -334,9 +360,10 @@ def make_link(
                 "(e.g. 'source /opt/ros/jazzy/setup.bash') or use backend 'dds', which speaks ROS 2 "
                 "over Cyclone DDS without ROS"
             )
+        os.environ.update(rclpy_discovery_env(os.environ, localhost))  # rcl reads them at init
         from gazeintent.robot.rclpy_link import RclpyLink
 
         return RclpyLink(topics, domain_id=domain_id, node_name=node_name)
     from gazeintent.robot.dds_link import DdsLink
 
-    return DdsLink(topics, domain_id=domain_id)
+    return DdsLink(topics, domain_id=domain_id, localhost=localhost)

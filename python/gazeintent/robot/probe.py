@@ -24,7 +24,7 @@ from cyclonedds.domain import DomainParticipant
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
-from gazeintent.robot.dds_link import ros_default_qos
+from gazeintent.robot.dds_link import DdsNode, ros_default_qos
 from gazeintent.robot.link import dds_topic_name
 
 __all__ = ["RawCapture", "Endpoint", "discovered_endpoints", "main"]
@@ -127,15 +127,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--domain-id", type=int, default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)")
     parser.add_argument("--wait", type=float, default=2.0, help="seconds to listen (default 2)")
     parser.add_argument("--until-topic", default=None, help="stop early once this DDS topic (e.g. rt/joint_states) is seen")
-    parser.add_argument("--loopback", action="store_true", help="use the shipped loopback config unless CYCLONEDDS_URI is set")
+    parser.add_argument("--localhost", "--loopback", action="store_true",
+                        help="this machine only (loopback), whatever ROS_* discovery variables or CYCLONEDDS_URI say")
     args = parser.parse_args(argv)
-    from gazeintent.robot.link import ros_domain_id, use_loopback
-
-    if args.loopback:
-        use_loopback()
-    participant = DomainParticipant(ros_domain_id() if args.domain_id is None else args.domain_id)
-    for e in discovered_endpoints(participant, args.wait, args.until_topic):
-        print(json.dumps(e.as_dict()), flush=True)
+    node = DdsNode(args.domain_id, localhost=args.localhost)  # discovery as every gazeintent DDS participant
+    print(f"probe: domain {node.domain_id}, discovery {node.discovery.describe()}", file=sys.stderr, flush=True)
+    try:
+        for e in discovered_endpoints(node.participant, args.wait, args.until_topic):
+            print(json.dumps(e.as_dict()), flush=True)
+    finally:
+        node.close()
     return 0
 
 

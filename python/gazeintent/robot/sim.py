@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import TextIO
 
 from gazeintent.robot import messages as m
-from gazeintent.robot.link import UR_JOINT_NAMES, LinkTopics, use_loopback
+from gazeintent.robot.link import UR_JOINT_NAMES, LinkTopics
 
 __all__ = ["ActiveTrajectory", "RobotSim", "add_arguments", "main"]
 
@@ -94,7 +94,7 @@ class RobotSim:
     def __init__(
         self, topics: LinkTopics | None = None, domain_id: int | None = None, rate_hz: float = 50.0,
         initial: tuple[float, ...] | None = None, joint_names: tuple[str, ...] = UR_JOINT_NAMES,
-        gripper_speed: float = 2.0, trajectory_log: TextIO | None = None,
+        gripper_speed: float = 2.0, trajectory_log: TextIO | None = None, localhost: bool = False,
     ) -> None:
         from gazeintent.robot.dds_link import DdsNode
 
@@ -116,7 +116,7 @@ class RobotSim:
         self._stop = threading.Event()
         self._log = trajectory_log
         self.received = 0
-        self.node = DdsNode(domain_id)
+        self.node = DdsNode(domain_id, localhost=localhost)
         self.node.writer(self.topics.joint_states, m.JointState)
         self.node.writer(self.topics.gripper_state, m.Float64)
         self.node.subscribe(self.topics.trajectory, m.JointTrajectory, self._on_trajectory)
@@ -224,7 +224,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "A stand-in UR robot over ROS 2 DDS (no ROS install needed). Subscribes to JointTrajectory on the "
         "controller topic like the Universal Robots ROS 2 driver, executes it in time (linear interpolation) "
         "and publishes sensor_msgs/JointState with the UR joint names; follows std_msgs/Float64 gripper "
-        "commands. Ctrl-C stops it. Domain id: --domain-id or ROS_DOMAIN_ID (default 0)."
+        "commands. Ctrl-C stops it. Domain id: --domain-id or ROS_DOMAIN_ID (default 0). Discovery: as "
+        "ROS 2 reads ROS_LOCALHOST_ONLY / ROS_AUTOMATIC_DISCOVERY_RANGE / ROS_STATIC_PEERS, this machine only "
+        "when none is set, or CYCLONEDDS_URI (see docs/robot.md)."
     )
     d = LinkTopics()
     parser.add_argument("--domain-id", type=int, default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)")
@@ -237,8 +239,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gripper-command-topic", default=d.gripper_command, help=f"default {d.gripper_command}")
     parser.add_argument("--gripper-state-topic", default=d.gripper_state, help=f"default {d.gripper_state}")
     parser.add_argument("--gripper-speed", type=float, default=2.0, help="gripper command units per second (default 2)")
-    parser.add_argument("--loopback", action="store_true",
-                        help="use the shipped loopback-only Cyclone DDS config unless CYCLONEDDS_URI is set")
+    parser.add_argument("--localhost", "--loopback", action="store_true",
+                        help="DDS on this machine only (loopback), whatever ROS_* discovery variables or "
+                             "CYCLONEDDS_URI say")
     parser.add_argument("--trajectory-log", type=Path, default=None,
                         help="append every received trajectory as a JSON line to this file")
     parser.add_argument("-v", "--verbose", action="store_true", help="log every trajectory")
@@ -247,8 +250,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     """Run the simulated robot until Ctrl-C / SIGTERM or ``--duration``."""
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(asctime)s %(name)s: %(message)s")
-    if args.loopback:
-        use_loopback()
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print(f"robot-sim: --duration must be a positive number of seconds, got {args.duration}", file=sys.stderr)
         return 2
@@ -257,7 +258,7 @@ def main(args: argparse.Namespace) -> int:
     log_file = args.trajectory_log.open("a", encoding="utf-8") if args.trajectory_log else None
     try:
         sim = RobotSim(topics, args.domain_id, args.rate, args.initial, gripper_speed=args.gripper_speed,
-                       trajectory_log=log_file)
+                       trajectory_log=log_file, localhost=args.localhost)
     except ValueError as exc:
         print(f"robot-sim: {exc}", file=sys.stderr)
         return 2
@@ -265,8 +266,8 @@ def main(args: argparse.Namespace) -> int:
     for s in previous:
         signal.signal(s, lambda *_: sim.stop())
     try:
-        print(f"robot-sim ready: domain {sim.node.domain_id}, listening on {topics.trajectory}, "
-              f"publishing {topics.joint_states} at {args.rate:g} Hz", flush=True)
+        print(f"robot-sim ready: domain {sim.node.domain_id}, discovery {sim.node.discovery.describe()}, "
+              f"listening on {topics.trajectory}, publishing {topics.joint_states} at {args.rate:g} Hz", flush=True)
         sim.run(args.duration)
     finally:
         for s, h in previous.items():
