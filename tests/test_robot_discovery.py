@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from gazeintent.robot import LinkError
 from gazeintent.robot import messages as m
 from gazeintent.robot.dds_link import (
@@ -32,7 +31,7 @@ from gazeintent.robot.dds_link import (
     cyclonedds_config,
     resolve_discovery,
 )
-from gazeintent.robot.link import loopback_config_path
+from gazeintent.robot.link import loopback_config_path, rclpy_discovery_env
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -126,6 +125,15 @@ def test_each_range_maps_to_cyclone_like_rmw_cyclonedds() -> None:
                                                                               "127.0.0.1:7410", "[::1]:7410"]
     odd = 'a"b<c>&d'
     assert _peers(_xml(cyclonedds_config(Discovery("SUBNET", (odd,))))) == [odd]  # escaped, not injected
+
+
+def test_rclpy_gets_the_same_default_through_the_variables_rcl_reads() -> None:
+    both = {"ROS_LOCALHOST_ONLY": "1", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}  # Humble reads one, Jazzy the other
+    assert rclpy_discovery_env({}) == both
+    assert rclpy_discovery_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == {}  # the user decided
+    assert rclpy_discovery_env({"CYCLONEDDS_URI": "file:///x.xml"}) == {}
+    assert rclpy_discovery_env({"ROS_STATIC_PEERS": "10.0.0.5"}) == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert rclpy_discovery_env({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, localhost=True) == both
 
 
 def test_shipped_loopback_file_is_the_localhost_configuration() -> None:

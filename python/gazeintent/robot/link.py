@@ -19,7 +19,7 @@ import logging
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any
@@ -317,7 +317,7 @@ def rclpy_available() -> bool:
     return importlib.util.find_spec("rclpy") is not None
 
 
-def rclpy_discovery_env(env: dict[str, str] | os._Environ[str], localhost: bool = False) -> dict[str, str]:
+def rclpy_discovery_env(env: Mapping[str, str], localhost: bool = False) -> dict[str, str]:
     """Variables to set before rclpy initialises so that it discovers as the ``dds`` backend does.
 
     rcl reads ROS_LOCALHOST_ONLY (Humble) and ROS_AUTOMATIC_DISCOVERY_RANGE (Jazzy and later)

@@ -20,7 +20,10 @@ It streams a *timeline*: a Pupil Player export (:func:`timeline_from_recording`)
 gaze from a callback (:func:`synthetic_timeline`; 200 Hz gaze, 30 fps JPEG frames by default).
 Its Pupil clock starts at the timeline's first timestamp, so a replayed export is published with
 its recorded timestamps. ``stop()`` then ``start()`` brings it back on the same ports with the
-clock still running (a Capture restart as a client sees it).
+clock still running (a Capture restart as a client sees it). A Capture that comes back with its
+clock near 0 is a *new* stand-in on the old Pupil Remote port (``port=old.remote_port``, new
+backbone ports) whose timeline starts at 0; ``T`` from any client moves the clock (and the
+published timestamps) at once while the stream keeps its pace.
 """
 
 from __future__ import annotations
