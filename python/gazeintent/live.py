@@ -454,9 +454,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="close a complete bag split every S seconds: a crash loses at most that much "
                              "(default 5)")
     parser.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds")
-    parser.add_argument("--loopback", action="store_true",
-                        help="DDS on this machine only (the shipped loopback config, as 'robot-sim --loopback'), "
-                             "unless CYCLONEDDS_URI is set")
+    parser.add_argument("--localhost", "--loopback", action="store_true",
+                        help="robot link on this machine only (DDS over loopback), whatever ROS_* discovery "
+                             "variables or CYCLONEDDS_URI say (as 'robot-sim --localhost')")
 
 
 def sim_source(speed: float = 1.0, attempts: int = 6, seed: int = 1) -> tuple[GazeSource, Any, Any, Any]:
@@ -568,10 +568,6 @@ def main(args: argparse.Namespace) -> int:
 
     # soft_wrap: piped output is not hard-wrapped at rich's 80-column default.
     console = Console(stderr=True, soft_wrap=True)
-    if getattr(args, "loopback", False):
-        from gazeintent.robot.link import use_loopback
-
-        use_loopback()  # before the first DDS participant of this process
     kind, rest = args.source[0], args.source[1:]
     standin = scene = None
     try:
@@ -620,12 +616,13 @@ def main(args: argparse.Namespace) -> int:
             from gazeintent.robot import PickExecutor, load_pick_config, make_link
 
             config = load_pick_config(args.picks)
-            link = make_link(args.robot if args.robot != "none" else config.backend, config.topics)
+            link = make_link(args.robot if args.robot != "none" else config.backend, config.topics,
+                             localhost=args.localhost)
             executor = PickExecutor(config, link)
         elif args.robot != "none":
             from gazeintent.robot import make_link
 
-            link = make_link(args.robot)
+            link = make_link(args.robot, localhost=args.localhost)
         writer = None
         if args.record is not None:
             from gazeintent.recording import BagWriter
