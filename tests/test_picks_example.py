@@ -62,12 +62,12 @@ def test_every_trajectory_is_valid_for_robot_sim(capsys: pytest.CaptureFixture[s
 
 @pytest.mark.slow
 def test_the_no_hardware_recipe_completes_picks(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    """The README recipe: robot-sim --loopback + run --source sim --detector scene --robot dds --picks."""
+    """The README recipe: robot-sim --localhost + run --source sim --detector scene --robot dds --picks."""
     picks = _printed(capsys, tmp_path)
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(50, 190)), PYTHONUNBUFFERED="1")
     env.pop("CYCLONEDDS_URI", None)
     log = tmp_path / "traj.jsonl"
-    sim = subprocess.Popen([sys.executable, "-m", "gazeintent.cli", "robot-sim", "--loopback", "--duration", "120",
+    sim = subprocess.Popen([sys.executable, "-m", "gazeintent.cli", "robot-sim", "--localhost", "--duration", "120",
                             "--trajectory-log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                            text=True, env=env)
     try:
@@ -77,7 +77,7 @@ def test_the_no_hardware_recipe_completes_picks(capsys: pytest.CaptureFixture[st
         reader.join(30)
         assert ready and "robot-sim ready" in ready[0], ready
         run = subprocess.run([sys.executable, "-m", "gazeintent.cli", "run", "--source", "sim", "--detector", "scene",
-                              "--robot", "dds", "--picks", str(picks), "--loopback", "--duration", "40"],
+                              "--robot", "dds", "--picks", str(picks), "--localhost", "--duration", "40"],
                              capture_output=True, text=True, env=env, timeout=300)
     finally:
         sim.terminate()

@@ -3,8 +3,8 @@
 The no-hardware recipe (README, docs/robot.md)::
 
     gazeintent picks-example > picks.toml
-    gazeintent robot-sim --loopback                                   # terminal 1
-    gazeintent run --source sim --detector scene --robot dds --picks picks.toml --loopback
+    gazeintent robot-sim --localhost                                   # terminal 1
+    gazeintent run --source sim --detector scene --robot dds --picks picks.toml --localhost
 
 The printed TOML has one pick profile per label the ``--source sim`` table scene reports
 (:func:`gazeintent.scene.table_scene`: cup, cat, person, airplane) and per graspable COCO class
@@ -91,8 +91,8 @@ def example_toml(dry_run: bool = False) -> str:
     out = [
         "# Pick configuration for gazeintent (gazeintent.robot.load_pick_config), printed by",
         "# 'gazeintent picks-example'. Made for the stand-in arm 'gazeintent robot-sim':",
-        "#   gazeintent robot-sim --loopback",
-        "#   gazeintent run --source sim --detector scene --robot dds --picks picks.toml --loopback",
+        "#   gazeintent robot-sim --localhost",
+        "#   gazeintent run --source sim --detector scene --robot dds --picks picks.toml --localhost",
         "# The waypoints have never been checked on a real cell. On a real UR arm: start with",
         "# dry_run = true, check every trajectory at reduced speed on the teach pendant first.",
         "#",
