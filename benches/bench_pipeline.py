@@ -8,9 +8,15 @@ many calls, both measured in the same process, one after the other:
 * ``update, gaze only`` — boxes unchanged (``frame=None, detections=None``), one new gaze sample:
   the per-sample hot path.
 
+Then the decision model (:class:`gazeintent.decision.DecisionModel`, which holds a GazeEMD)
+against GazeEMD alone, in the same run, on the same scene with the Pupil Core 720p intrinsics
+(lens distortion included): boxes changed with the saliency done in ``update`` (as above), boxes
+changed with the saliency already done by ``prepare`` (what the live loop's worker does, so the
+gaze thread only sees the rest), and gaze only. Its extra cost is the difference of the medians.
+
 Usage::
 
-    python benches/bench_pipeline.py [--quick]
+    python benches/bench_pipeline.py [--quick] [--model-only]
 """
 
 from __future__ import annotations
@@ -111,7 +117,71 @@ def run(quick: bool = False) -> list[dict]:
     return out
 
 
+def run_model(quick: bool = False) -> list[dict]:
+    """The decision model vs GazeEMD alone (see module docstring); µs medians and the model's
+    extra cost. Targets: ≤ 50 µs per gaze sample, ≤ 2 ms per frame with 5 changed boxes."""
+    from gazeintent.camera import PUPIL_CORE_WORLD_1280x720
+    from gazeintent.decision import DecisionModel
+    from gazeintent.types import Frame
+
+    img = table_scene().image
+    n_changed = 30 if quick else 200
+    n_gaze = 500 if quick else 5000
+    rng = np.random.default_rng(1)
+    pts = rng.uniform([60, 260], [1220, 460], size=(n_changed + n_gaze + 100, 2))
+    boxes = [_boxes(s % 3) for s in range(3)]
+    res: dict[str, dict[str, float]] = {}
+    for name, make in (("gazeemd", lambda: GazeEMD()), ("model", lambda: DecisionModel(PUPIL_CORE_WORLD_1280x720))):
+        clf = make()
+        t = [0.0]
+
+        def sample(i: int) -> list[GazeSample]:
+            t[0] += 0.005
+            return [GazeSample(t[0], float(pts[i, 0]), float(pts[i, 1]))]
+
+        for i in range(40):
+            clf.update(img, boxes[0], sample(i))
+        frame = Frame(0.0, 0, img)
+        changed = _median_us(lambda i: clf.update(img, boxes[(i + 1) % 3], sample(i)), n_changed)
+
+        # Saliency done ahead by prepare() (the worker), then only the update is timed.
+        def prepared(i: int, clf=clf) -> None:
+            clf.update(frame, boxes[(i + 1) % 3], sample(i))
+
+        ts = []
+        for i in range(n_changed):
+            clf.prepare(frame, boxes[(i + 1) % 3])
+            t0 = time.perf_counter()
+            prepared(i)
+            ts.append(time.perf_counter() - t0)
+        changed_prepared = statistics.median(ts) * 1e6
+        clf.update(img, boxes[0], sample(0))
+        gaze_only = _median_us(lambda i: clf.update(None, None, sample(i)), n_gaze)
+        # The model recomputes the EMD every other sample at 200 Hz: the median hides that, the
+        # mean over a run of calls does not.
+        t0 = time.perf_counter()
+        for i in range(n_gaze):
+            clf.update(None, None, sample(i))
+        gaze_mean = (time.perf_counter() - t0) / n_gaze * 1e6
+        res[name] = {"boxes_changed_us": changed, "boxes_changed_prepared_us": changed_prepared, "gaze_only_us": gaze_only,
+                     "gaze_only_mean_us": gaze_mean}
+    out = []
+    for case, key, target in (("5 boxes changed, saliency in update", "boxes_changed_us", 2000.0),
+                              ("5 boxes changed, saliency prepared", "boxes_changed_prepared_us", 2000.0),
+                              ("gaze only (median)", "gaze_only_us", 50.0),
+                              ("gaze only (mean of a run)", "gaze_only_mean_us", 50.0)):
+        g, m = res["gazeemd"][key], res["model"][key]
+        out.append({"case": case, "gazeemd_us": g, "model_us": m, "model_extra_us": m - g, "ratio": m / g, "target_us": target})
+        print(f"model vs GazeEMD, {case:<36} GazeEMD {g:8.1f} µs   model {m:8.1f} µs   extra {m - g:7.1f} µs   "
+              f"×{m / g:.2f}   (target ≤ {target:.0f} µs)")
+    return out
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
-    run(ap.parse_args().quick)
+    ap.add_argument("--model-only", action="store_true", help="only the decision model vs GazeEMD")
+    a = ap.parse_args()
+    if not a.model_only:
+        run(a.quick)
+    run_model(a.quick)

@@ -1,0 +1,388 @@
+"""Fit and measure the decision model (gazeintent.decision) on the real clips and the simulator.
+
+Stage 1 (slow, cached in ``--cache``): every data set is run once through the pipeline
+(:class:`gazeintent.pipeline.Pipeline`) with, in lockstep on the same items, the decision model
+(recording its :class:`~gazeintent.decision.TraceStep` per sample), GazeEMD, HitScan and
+in-box; the GazeEMDs share one hypothesis cache so saliency is computed once per box.
+
+* real clips (``gazeintent.realdata``): Neon phone clip and the Pupil Invisible monitor clip
+  (its burned-in overlay masked, :meth:`RealClip.masked_frame`), with the hand boxes and with the
+  default detector's boxes tracked by the pipeline's tracker (``load_default_detector``, its
+  outputs cached per frame index), each under 17 calibration conditions: no offset, and 2.5° and
+  5° in 8 directions (:func:`gazeintent.realdata.offset_gaze`);
+* simulator (``gazeintent.evaluation``): Observing Objects recordings of the tuning participants
+  (base seed 101, 2 participants × 4 objects) and the evaluation participants (base seed 0,
+  ``EvalConfig()``: 9 × 4).
+
+Stage 2 (fast): the evidence (logistic regression) and the temporal parameters are fitted on
+one part of the data by replaying the recorded traces (:func:`gazeintent.decision.replay`) and
+scored on the other part:
+
+* fold A: fit on the Neon clip (all conditions, both box sources) + simulator tuning seeds;
+  report on the PI clip + simulator evaluation seeds;
+* fold B: fit on the PI clip + simulator tuning seeds; report on the Neon clip + evaluation seeds;
+* shipped defaults: fit on both clips + tuning seeds (in-sample on the clips: not a result).
+
+Real-clip scoring: a prediction names a tracked object; with hand boxes its name is the hand
+box's; with detector boxes it is the hand box of that frame with IoU ≥ 0.3, else the detector's
+class (e.g. a false "train" on the trees: wrong against the label "none"). Kappa, accuracy over
+labelled samples (:func:`gazeintent.realdata.cohen_kappa`), flips per second during steady looks
+(:func:`gazeintent.realdata.flips_per_second`).
+
+Usage::
+
+    PYTHONPATH=python python3 benches/fit_decision.py [--quick] [--cache /tmp/decision_traces.pkl]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import pickle
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gazeintent import realdata
+from gazeintent.classifiers import make_classifier
+from gazeintent.decision import (
+    CUE_NAMES,
+    DEFAULT_EVIDENCE,
+    DEFAULT_PARAMS,
+    DecisionModel,
+    DecisionParams,
+    Evidence,
+    GazeFilter,
+    TraceStep,
+    fit_evidence,
+    replay,
+)
+from gazeintent.hypothesis import HypothesisCache
+from gazeintent.intent import GazeEMD
+from gazeintent.pipeline import Pipeline, TrackedFrame
+from gazeintent.types import Detection, Frame
+
+BASELINES = ("emd", "hitscan", "inbox")
+DIRECTIONS = [(math.cos(a), math.sin(a)) for a in np.arange(8) * math.pi / 4]
+CONDITIONS: list[tuple[float, float]] = [(0.0, 0.0)] + [
+    (round(r * c, 6), round(r * s, 6)) for r in (2.5, 5.0) for c, s in DIRECTIONS
+]
+
+
+@dataclass
+class Run:
+    """One data set × condition: per-sample truth (object name / "none" / None), times, the
+    baselines' predictions as names, the model's trace and the id → name map per sample."""
+
+    kind: str  # "real" or "sim"
+    name: str
+    truth: list[str | None]
+    times: np.ndarray
+    preds: dict[str, list[str | None]]
+    trace: list[TraceStep]
+    names: list[dict[int, str]]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def _iou(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    u = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / u if u > 0 else 0.0
+
+
+def _names(objects: tuple[Detection, ...], hand: dict[str, Detection], source: str) -> dict[int, str]:
+    out: dict[int, str] = {}
+    for d in objects:
+        assert d.track_id is not None
+        if source == "hand":
+            out[d.track_id] = next(n for n, h in hand.items() if h.track_id == d.track_id)
+            continue
+        best = max(((_iou((d.x0, d.y0, d.x1, d.y1), (h.x0, h.y0, h.x1, h.y1)), n) for n, h in hand.items()), default=(0.0, ""))
+        out[d.track_id] = best[1] if best[0] >= 0.3 else d.label
+    return out
+
+
+def detector_outputs(clip: realdata.RealClip, cache: dict[str, Any]) -> list[list[Detection]]:
+    """The default detector's boxes per frame index (masked frames), cached."""
+    key = f"det:{clip.name}"
+    if key not in cache:
+        from gazeintent.detection.models import load_default_detector
+
+        det = load_default_detector()
+        cache[key] = [list(det(clip.masked_frame(f))) for f in range(clip.n_frames)]
+    return cache[key]
+
+
+def real_runs(clip_name: str, source: str, cache: dict[str, Any], conditions: list[tuple[float, float]]) -> list[Run]:
+    """The clip under every condition with ``source`` boxes ("hand" or "detector")."""
+    clip = realdata.load_clip(clip_name)
+    cam = clip.camera
+    dets = detector_outputs(clip, cache) if source == "detector" else None
+    # Objects per frame, tracked once (deterministic, independent of the gaze).
+    tracker_pipe = Pipeline(make_classifier("inbox"), detector=(lambda img: []) if dets is not None else None)
+    hcache = HypothesisCache(2000, 40, seed=0)
+    setups = []
+    for dx, dy in conditions:
+        samples = realdata.offset_gaze(clip.samples, dx, dy, cam) if (dx or dy) else list(clip.samples)
+        model = DecisionModel(cam, emd=GazeEMD(seed=0, cache=hcache))
+        model.record = []
+        pipes = {"model": Pipeline(model, track=False)}
+        pipes["emd"] = Pipeline(GazeEMD(seed=0, cache=hcache), track=False)
+        pipes["hitscan"] = Pipeline(make_classifier("hitscan"), track=False)
+        pipes["inbox"] = Pipeline(make_classifier("inbox"), track=False)
+        setups.append((samples, model, pipes))
+    n = len(clip.samples)
+    preds = [{m: [None] * n for m in BASELINES} for _ in conditions]
+    names_per = [[{} for _ in range(n)] for _ in conditions]
+    last_f = -1
+    objects: tuple[Detection, ...] = ()
+    for i in range(n):
+        f = int(clip.sample_frame[i])
+        if f != last_f:
+            img = clip.masked_frame(f)
+            frame = Frame(float(clip.frame_timestamps[f]), f, img)
+            if dets is None:
+                objects = tuple(clip.boxes[f].values())
+                tf = TrackedFrame(frame, objects)
+            else:
+                tf = tracker_pipe.track(frame, dets[f])
+                objects = tf.objects
+            for _, _, pipes in setups:
+                for p in pipes.values():
+                    p.feed(tf)
+            last_f = f
+        nm = _names(objects, clip.boxes[f], source)
+        for c, (samples, _model, pipes) in enumerate(setups):
+            names_per[c][i] = nm
+            for m, p in pipes.items():
+                d = p.feed(samples[i]).decision
+                if m in preds[c]:
+                    preds[c][m][i] = None if d is None or d.target is None else nm.get(d.target, "?")
+    out = []
+    for c, (dx, dy) in enumerate(conditions):
+        out.append(Run("real", f"{clip_name}/{source}/{dx:+.2f},{dy:+.2f}", list(clip.labels), clip.times,
+                       preds[c], setups[c][1].record or [], names_per[c],
+                       {"clip": clip_name, "boxes": source, "offset": (dx, dy)}))
+    clip.close()
+    return out
+
+
+def sim_runs(base_seed: int, participants: int, quick: bool) -> list[Run]:
+    """Observing Objects recordings of one seed set: truth "obj" on object 1, else "none"."""
+    from gazeintent.evaluation import EvalConfig, observing_recordings, participant_seed, run_recording
+    from gazeintent.simulate import camera
+
+    cfg = EvalConfig.quick(base_seed) if quick else EvalConfig(participants=participants, seed=base_seed)
+    out = []
+    for p, name, rec in observing_recordings(cfg, base_seed):
+        seed = participant_seed(base_seed, p)
+        hc = HypothesisCache(2000, 40, seed=seed)
+        model = DecisionModel(camera(), emd=GazeEMD(seed=seed, cache=hc))
+        model.record = []
+        clfs = {"model": model, "emd": GazeEMD(seed=seed, cache=hc), "hitscan": make_classifier("hitscan"),
+                "inbox": make_classifier("inbox")}
+        res = run_recording(rec, clfs, focus_id=1)  # type: ignore[arg-type]
+        truth: list[str | None] = [None if b else ("obj" if lab == 1 else "none") for lab, b in zip(rec.label, rec.blink)]
+        preds = {m: [("obj" if v == 1 else None) for v in res[m].pred] for m in BASELINES}
+        out.append(Run("sim", f"sim{base_seed}/p{p}/{name}", truth, rec.t, preds, model.record or [],
+                       [{1: "obj"}] * len(rec), {"seed": base_seed}))
+    return out
+
+
+# ------------------------------------------------------------------------------- scoring
+def model_pred(run: Run, params: DecisionParams, ev: Evidence) -> list[str | None]:
+    """The model's decisions on a run as names."""
+    ids = replay(run.trace, params, ev)
+    return [None if k is None else run.names[i].get(k, "?") for i, k in enumerate(ids)]
+
+
+def oracle_pred(run: Run) -> list[str | None]:
+    """The best any decision among the objects in force can do: the label when its object is
+    in force (else nothing) — the ceiling the boxes set."""
+    out: list[str | None] = []
+    for t, nm in zip(run.truth, run.names):
+        out.append(t if t is not None and t != "none" and t in nm.values() else None)
+    return out
+
+
+def score(run: Run, pred: list[str | None]) -> dict[str, float]:
+    """Kappa, accuracy and flips/s of ``pred`` against the run's truth."""
+    if run.kind == "sim":
+        from gazeintent.evaluation import kappa
+
+        keep = np.array([t is not None for t in run.truth])
+        gt = np.array([t == "obj" for t in run.truth])[keep]
+        pr = np.array([p == "obj" for p in pred])[keep]
+        k = kappa(gt, pr)
+        acc = float(np.mean(gt == pr))
+    else:
+        k = realdata.cohen_kappa(run.truth, pred)
+        acc = realdata.accuracy(run.truth, pred)
+    return {"kappa": k, "accuracy": acc, "flips_per_s": realdata.flips_per_second(run.times, run.truth, pred)}
+
+
+def cue_table(runs: list[Run], params: DecisionParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(cue rows, positive, weight) over the labelled usable samples of ``runs``; each group
+    (real clip × box source, simulator) gets the same total weight."""
+    X, y, g = [], [], []
+    for run in runs:
+        f = GazeFilter(replace(params, recalibrate_s=0.0), DEFAULT_EVIDENCE)
+        group = run.meta.get("clip", "sim") + "/" + run.meta.get("boxes", "")
+        for i, s in enumerate(run.trace):
+            f.step(s)
+            lab = run.truth[i]
+            if lab is None or not f.last_cues:
+                continue
+            for k, row in f.last_cues.items():
+                X.append(row)
+                y.append(run.names[i].get(k) == lab)
+                g.append(group)
+    garr = np.array(g)
+    w = np.ones(len(g))
+    for grp in set(g):
+        m = garr == grp
+        w[m] = 1.0 / m.sum()
+    return np.array(X), np.array(y), w * len(g) / w.sum()
+
+
+def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = True,
+        use: list[str] | None = None) -> tuple[DecisionParams, Evidence, dict[str, Any]]:
+    """Fit evidence per tolerance and the temporal parameters by grid search on ``runs``:
+    objective = mean of (real mean kappa, real worst kappa, simulator mean kappa) minus 0.1 per
+    flip/s above 1 during steady looks."""
+    best: tuple[float, DecisionParams, Evidence, dict[str, Any]] | None = None
+    # Runs whose boxes do not contain the labelled objects (the detector on the PI monitor
+    # clip: oracle kappa ≈ 0) carry no information about the decision: left out of the fit.
+    runs = [r for r in runs if r.kind == "sim" or score(r, oracle_pred(r))["kappa"] >= 0.3]
+    real = [r for r in runs if r.kind == "real"]
+    sim = [r for r in runs if r.kind == "sim"]
+    for tol in grid["tolerance_deg"]:
+        base = replace(DEFAULT_PARAMS, tolerance_deg=tol)
+        X, y, w = cue_table(runs, base)
+        ev = fit_evidence(X, y, source=source, sample_weight=w, use=use)
+        for sr, er, rc in itertools.product(grid["switch_rate"], grid["evidence_rate"], grid.get("recalibrate_s", [0.0])):
+            params = replace(base, switch_rate=sr, evidence_rate=er, recalibrate_s=rc)
+            rk = [score(r, model_pred(r, params, ev)) for r in real]
+            sk = [score(r, model_pred(r, params, ev)) for r in sim]
+            kr = [s["kappa"] for s in rk if not math.isnan(s["kappa"])]
+            ks = [s["kappa"] for s in sk if not math.isnan(s["kappa"])]
+            flips = np.nanmean([s["flips_per_s"] for s in rk]) if rk else 0.0
+            parts = ([np.mean(kr), np.min(kr)] if kr else []) + ([np.mean(ks)] if ks else [])
+            obj = float(np.mean(parts)) - 0.1 * max(flips - 1.0, 0.0)
+            info = {"tolerance_deg": tol, "switch_rate": sr, "evidence_rate": er, "recalibrate_s": rc, "objective": obj,
+                    "real_mean_kappa": float(np.mean(kr)) if kr else None, "real_min_kappa": float(np.min(kr)) if kr else None,
+                    "sim_mean_kappa": float(np.mean(ks)) if ks else None, "real_flips": float(flips)}
+            if log:
+                print("  ", json.dumps({k: (round(v, 3) if isinstance(v, float) else v) for k, v in info.items()}), flush=True)
+            if best is None or obj > best[0]:
+                best = (obj, params, ev, info)
+    assert best is not None
+    return best[1], best[2], best[3]
+
+
+def report(runs: list[Run], params: DecisionParams, ev: Evidence, title: str) -> dict[str, Any]:
+    """Per condition: the model's and the baselines' kappa / accuracy / flips."""
+    rows = []
+    for r in runs:
+        row = {"run": r.name, **r.meta, "model": score(r, model_pred(r, params, ev))}
+        for m in BASELINES:
+            row[m] = score(r, r.preds[m])
+        row["oracle"] = score(r, oracle_pred(r))
+        rows.append(row)
+    print(f"\n== {title}")
+    summary: dict[str, Any] = {}
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for row in rows:
+        g = f"{row.get('clip', 'sim')}/{row.get('boxes', '')}" if "clip" in row else f"sim{row.get('seed')}"
+        groups.setdefault(g, []).append(row)
+    for g, rs in groups.items():
+        line = {}
+        for m in ("model",) + BASELINES + ("oracle",):
+            ks = np.array([x[m]["kappa"] for x in rs], dtype=float)
+            fl = np.array([x[m]["flips_per_s"] for x in rs], dtype=float)
+            k0 = rs[0][m]["kappa"] if "offset" in rs[0] else float("nan")
+            line[m] = {"kappa_no_offset": k0, "kappa_median": float(np.nanmedian(ks)), "kappa_min": float(np.nanmin(ks)),
+                       "flips_median": float(np.nanmedian(fl)), "flips_max": float(np.nanmax(fl))}
+        if "offset" in rs[0]:
+            better = sum(1 for x in rs if x["model"]["kappa"] >= max(x[m]["kappa"] for m in BASELINES) - 1e-9)
+            line["model_at_least_best_baseline"] = f"{better}/{len(rs)}"
+        summary[g] = line
+        print(f"{g}:")
+        for m in ("model",) + BASELINES + ("oracle",):
+            v = line[m]
+            print(f"   {m:<8} κ0 {v['kappa_no_offset']:6.3f}  κ median {v['kappa_median']:6.3f}  κ min {v['kappa_min']:6.3f}  "
+                  f"flips/s median {v['flips_median']:5.2f} max {v['flips_max']:5.2f}")
+        if "model_at_least_best_baseline" in line:
+            print(f"   model ≥ best baseline in {line['model_at_least_best_baseline']} conditions")
+    return {"rows": rows, "summary": summary}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer conditions, quick simulator config")
+    ap.add_argument("--cache", type=Path, default=Path("/tmp/decision_traces.pkl"))
+    ap.add_argument("--out", type=Path, default=Path("/tmp/decision_fit.json"))
+    ap.add_argument("--sources", default="hand,detector")
+    ap.add_argument("--use", default="", help="comma-separated cues to fit (ablation); default all")
+    ap.add_argument("--grid", default="", help='JSON overrides of the search grid, e.g. {"recalibrate_s": [0]}')
+    args = ap.parse_args()
+    cache: dict[str, Any] = {}
+    if args.cache.exists():
+        cache = pickle.loads(args.cache.read_bytes())
+    conds = CONDITIONS[:3] if args.quick else CONDITIONS
+    t0 = time.time()
+    runs: dict[str, list[Run]] = {}
+    for clip in realdata.CLIPS:
+        for src in args.sources.split(","):
+            key = f"runs:{clip}:{src}:{len(conds)}"
+            if key not in cache:
+                cache[key] = real_runs(clip, src, cache, conds)
+                args.cache.write_bytes(pickle.dumps(cache))
+            runs[f"{clip}:{src}"] = cache[key]
+            print(f"{clip} {src}: {len(cache[key])} conditions ({time.time() - t0:.0f} s)", flush=True)
+    for seed, parts in ((101, 2), (0, 9)):
+        key = f"sim:{seed}:{parts}:{args.quick}"
+        if key not in cache:
+            cache[key] = sim_runs(seed, parts, args.quick)
+            args.cache.write_bytes(pickle.dumps(cache))
+        runs[f"sim{seed}"] = cache[key]
+        print(f"sim {seed}: {len(cache[key])} recordings ({time.time() - t0:.0f} s)", flush=True)
+    grid = {"tolerance_deg": [2.0, 3.0, 4.0], "switch_rate": [0.3, 1.0, 3.0], "evidence_rate": [10.0, 20.0, 40.0, 80.0],
+            "recalibrate_s": [0.0, 2.0]}
+    if args.grid:
+        grid = {**grid, **json.loads(args.grid)}
+    srcs = args.sources.split(",")
+    use = args.use.split(",") if args.use else None
+    neon = [r for s in srcs for r in runs[f"{realdata.NEON_CLIP}:{s}"]]
+    pi = [r for s in srcs for r in runs[f"{realdata.PI_CLIP}:{s}"]]
+    results: dict[str, Any] = {}
+    for fold, (train, test) in {"A (fit Neon + sim101; report PI + sim0)": (neon + runs["sim101"], pi + runs["sim0"]),
+                                "B (fit PI + sim101; report Neon + sim0)": (pi + runs["sim101"], neon + runs["sim0"])}.items():
+        print(f"\nfold {fold}: fitting", flush=True)
+        params, ev, info = fit(train, grid, source=f"fold {fold}", log=False, use=use)
+        print("  chosen", info, "\n  evidence", ev)
+        results[fold] = {"params": params.__dict__ if hasattr(params, "__dict__") else {f: getattr(params, f) for f in params.__dataclass_fields__},
+                         "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,
+                         "test": report(test, params, ev, f"fold {fold}: held-out")}
+    print("\nshipped defaults: fit on both clips + sim101", flush=True)
+    params, ev, info = fit(neon + pi + runs["sim101"], grid, source="both clips + sim101", log=False, use=use)
+    print("  chosen", info, "\n  evidence", ev)
+    results["all"] = {"params": {f: getattr(params, f) for f in params.__dataclass_fields__},
+                      "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,
+                      "eval_sim0": report(runs["sim0"], params, ev, "shipped: simulator evaluation seeds")["summary"],
+                      "in_sample_real": report(neon + pi, params, ev, "shipped: real clips (IN-SAMPLE)")["summary"]}
+    args.out.write_text(json.dumps(results, indent=1, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
+    print(f"\nwrote {args.out} in {time.time() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
