@@ -157,19 +157,18 @@ def run_model(quick: bool = False) -> list[dict]:
         changed_prepared = statistics.median(ts) * 1e6
         clf.update(img, boxes[0], sample(0))
         gaze_only = _median_us(lambda i: clf.update(None, None, sample(i)), n_gaze)
-        # The model recomputes the EMD every other sample at 200 Hz: the median hides that, the
-        # mean over a run of calls does not.
-        t0 = time.perf_counter()
-        for i in range(n_gaze):
-            clf.update(None, None, sample(i))
-        gaze_mean = (time.perf_counter() - t0) / n_gaze * 1e6
+        # The model recomputes the EMD every other sample at 200 Hz: the median of single calls
+        # hides that; the median of two consecutive calls (halved) does not, and unlike a mean
+        # it is not thrown by the other processes on this shared machine.
+        gaze_mean = _median_us(lambda i: (clf.update(None, None, sample(2 * i)), clf.update(None, None, sample(2 * i + 1))),
+                               n_gaze // 2) / 2
         res[name] = {"boxes_changed_us": changed, "boxes_changed_prepared_us": changed_prepared, "gaze_only_us": gaze_only,
                      "gaze_only_mean_us": gaze_mean}
     out = []
     for case, key, target in (("5 boxes changed, saliency in update", "boxes_changed_us", 2000.0),
                               ("5 boxes changed, saliency prepared", "boxes_changed_prepared_us", 2000.0),
                               ("gaze only (median)", "gaze_only_us", 50.0),
-                              ("gaze only (mean of a run)", "gaze_only_mean_us", 50.0)):
+                              ("gaze only (pairs of calls, per call)", "gaze_only_mean_us", 50.0)):
         g, m = res["gazeemd"][key], res["model"][key]
         out.append({"case": case, "gazeemd_us": g, "model_us": m, "model_extra_us": m - g, "ratio": m / g, "target_us": target})
         print(f"model vs GazeEMD, {case:<36} GazeEMD {g:8.1f} µs   model {m:8.1f} µs   extra {m - g:7.1f} µs   "

@@ -256,8 +256,9 @@ def cue_table(runs: list[Run], params: DecisionParams) -> tuple[np.ndarray, np.n
 def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = True,
         use: list[str] | None = None) -> tuple[DecisionParams, Evidence, dict[str, Any]]:
     """Fit evidence per tolerance and the temporal parameters by grid search on ``runs``:
-    objective = mean of (real mean kappa, real worst kappa, simulator mean kappa) minus 0.1 per
-    flip/s above 1 during steady looks."""
+    objective = ½ real + ½ simulator − 0.1 per flip/s above 1 during steady looks, where real =
+    the mean over (clip × box source) of ½ (mean kappa over the offset conditions + worst
+    condition's kappa) and simulator = the mean kappa over its recordings."""
     best: tuple[float, DecisionParams, Evidence, dict[str, Any]] | None = None
     # Runs whose boxes do not contain the labelled objects (the detector on the PI monitor
     # clip: oracle kappa ≈ 0) carry no information about the decision: left out of the fit.
@@ -272,10 +273,17 @@ def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = 
             params = replace(base, switch_rate=sr, evidence_rate=er, recalibrate_s=rc)
             rk = [score(r, model_pred(r, params, ev)) for r in real]
             sk = [score(r, model_pred(r, params, ev)) for r in sim]
-            kr = [s["kappa"] for s in rk if not math.isnan(s["kappa"])]
-            ks = [s["kappa"] for s in sk if not math.isnan(s["kappa"])]
-            flips = np.nanmean([s["flips_per_s"] for s in rk]) if rk else 0.0
-            parts = ([np.mean(kr), np.min(kr)] if kr else []) + ([np.mean(ks)] if ks else [])
+            by_group: dict[str, list[float]] = {}
+            for r, sc in zip(real, rk):
+                if not math.isnan(sc["kappa"]):
+                    by_group.setdefault(f"{r.meta['clip']}/{r.meta['boxes']}", []).append(sc["kappa"])
+            kr = [k for ks_ in by_group.values() for k in ks_]
+            ks = [s_["kappa"] for s_ in sk if not math.isnan(s_["kappa"])]
+            flips = np.nanmean([s_["flips_per_s"] for s_ in rk]) if rk else 0.0
+            # Half real clips (per clip × box source: mean and worst condition alike), half simulator.
+            real_part = float(np.mean([0.5 * np.mean(v) + 0.5 * np.min(v) for v in by_group.values()])) if by_group else None
+            sim_part = float(np.mean(ks)) if ks else None
+            parts = [x for x in (real_part, sim_part) if x is not None]
             obj = float(np.mean(parts)) - 0.1 * max(flips - 1.0, 0.0)
             info = {"tolerance_deg": tol, "switch_rate": sr, "evidence_rate": er, "recalibrate_s": rc, "objective": obj,
                     "real_mean_kappa": float(np.mean(kr)) if kr else None, "real_min_kappa": float(np.min(kr)) if kr else None,
@@ -311,6 +319,12 @@ def report(runs: list[Run], params: DecisionParams, ev: Evidence, title: str) ->
             k0 = rs[0][m]["kappa"] if "offset" in rs[0] else float("nan")
             line[m] = {"kappa_no_offset": k0, "kappa_median": float(np.nanmedian(ks)), "kappa_min": float(np.nanmin(ks)),
                        "flips_median": float(np.nanmedian(fl)), "flips_max": float(np.nanmax(fl))}
+        if not rs[0].get("clip"):
+            objs = sorted({x["run"].rsplit("/", 1)[-1] for x in rs})
+            line["per_object_median"] = {m: {o: float(np.nanmedian([x[m]["kappa"] for x in rs if x["run"].endswith("/" + o)]))
+                                             for o in objs} for m in ("model",) + BASELINES}
+            for m in ("model",) + BASELINES:
+                print(f"   {m:<8} per-object median κ " + " ".join(f"{o} {v:.3f}" for o, v in line["per_object_median"][m].items()))
         if "offset" in rs[0]:
             better = sum(1 for x in rs if x["model"]["kappa"] >= max(x[m]["kappa"] for m in BASELINES) - 1e-9)
             line["model_at_least_best_baseline"] = f"{better}/{len(rs)}"
@@ -325,12 +339,70 @@ def report(runs: list[Run], params: DecisionParams, ev: Evidence, title: str) ->
     return {"rows": rows, "summary": summary}
 
 
+ABLATIONS: dict[str, tuple[list[str] | None, bool]] = {
+    "all cues, recalibration": (None, True),
+    "all cues, no recalibration": (None, False),
+    "angles only (no EMD)": (["angle_now", "angle_smooth", "angle_excess"], True),
+    "angle of the sample only": (["angle_now"], True),
+    "EMD only": (["emd"], True),
+}
+
+
+def ablation(train: list[Run], test: list[Run], params: DecisionParams) -> dict[str, Any]:
+    """At the fold's temporal parameters: the evidence refitted on ``train`` with a subset of the
+    cues (and recalibration on/off), scored on ``test``: mean and worst kappa per group."""
+    keep = [r for r in train if r.kind == "sim" or score(r, oracle_pred(r))["kappa"] >= 0.3]
+    X, y, w = cue_table(keep, params)
+    out: dict[str, Any] = {}
+    for name, (use, recal) in ABLATIONS.items():
+        ev = fit_evidence(X, y, sample_weight=w, use=use, source=name)
+        p = params if recal else replace(params, recalibrate_s=0.0)
+        groups: dict[str, list[float]] = {}
+        for r in test:
+            g = f"{r.meta['clip']}/{r.meta['boxes']}" if r.kind == "real" else "sim"
+            groups.setdefault(g, []).append(score(r, model_pred(r, p, ev))["kappa"])
+        out[name] = {g: {"mean": float(np.nanmean(v)), "min": float(np.nanmin(v))} for g, v in groups.items()}
+        print(f"  {name:<30} " + "  ".join(f"{g}: mean {v['mean']:.3f} min {v['min']:.3f}" for g, v in out[name].items()), flush=True)
+    return out
+
+
+def interaction(params: DecisionParams, ev: Evidence, participants: int = 9, base_seed: int = 0) -> dict[str, Any]:
+    """Table II (the paper's Interaction experiment, as ``gazeintent.evaluation``) for GazeEMD and
+    the model with these parameters, on the same recordings, each with its own GestureConfirmer."""
+    from gazeintent.evaluation import EvalConfig, match_selections, participant_seed, run_recording
+    from gazeintent.gesture import GestureConfirmer
+    from gazeintent.scene import table_scene
+    from gazeintent.simulate import camera, interaction_script, make_participant, simulate
+
+    cfg = EvalConfig(participants=participants, seed=base_seed)
+    scene = table_scene()
+    ids = [o.object_id for o in scene.objects]
+    keys = ("attempts", "correct", "deletion_classification", "deletion_detection", "insertions")
+    total = {m: dict.fromkeys(keys, 0) for m in ("emd", "model")}
+    for p in range(cfg.participants):
+        ps = participant_seed(cfg.seed, p)
+        rng = np.random.default_rng([ps, 77])
+        script, _ = interaction_script(ids, cfg.attempts, rng)
+        rec = simulate(scene, script, make_participant(ps * 10 + 9, duration_hint=cfg.attempts * 4.0))
+        clfs = {"emd": GazeEMD(seed=ps), "model": DecisionModel(camera(), params, ev, seed=ps)}
+        res = run_recording(rec, clfs, confirmers={m: GestureConfirmer() for m in clfs})  # type: ignore[arg-type]
+        for m in clfs:
+            r = match_selections(res[m].selections, rec.closures)
+            for k in keys:
+                total[m][k] += r[k]
+    for m, t in total.items():
+        print(f"interaction {m:<6}: {t}")
+    return total
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer conditions, quick simulator config")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/decision_traces.pkl"))
     ap.add_argument("--out", type=Path, default=Path("/tmp/decision_fit.json"))
     ap.add_argument("--sources", default="hand,detector")
+    ap.add_argument("--defaults", action="store_true", help="only score the shipped defaults (no fitting)")
+    ap.add_argument("--ablate", type=Path, default=None, help="results JSON of an earlier run: ablations at its folds' parameters")
     ap.add_argument("--use", default="", help="comma-separated cues to fit (ablation); default all")
     ap.add_argument("--grid", default="", help='JSON overrides of the search grid, e.g. {"recalibrate_s": [0]}')
     args = ap.parse_args()
@@ -363,6 +435,23 @@ def main() -> int:
     use = args.use.split(",") if args.use else None
     neon = [r for s in srcs for r in runs[f"{realdata.NEON_CLIP}:{s}"]]
     pi = [r for s in srcs for r in runs[f"{realdata.PI_CLIP}:{s}"]]
+    folds = {"A (fit Neon + sim101; report PI + sim0)": (neon + runs["sim101"], pi + runs["sim0"]),
+             "B (fit PI + sim101; report Neon + sim0)": (pi + runs["sim101"], neon + runs["sim0"])}
+    if args.defaults:
+        print("\nthe shipped defaults (gazeintent.decision.DEFAULT_PARAMS / DEFAULT_EVIDENCE)", flush=True)
+        res = {"real_in_sample": report(neon + pi, DEFAULT_PARAMS, DEFAULT_EVIDENCE, "defaults: real clips (in-sample)"),
+               "sim0": report(runs["sim0"], DEFAULT_PARAMS, DEFAULT_EVIDENCE, "defaults: simulator evaluation seeds"),
+               "interaction": interaction(DEFAULT_PARAMS, DEFAULT_EVIDENCE, participants=2 if args.quick else 9)}
+        args.out.write_text(json.dumps(res, indent=1, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
+        return 0
+    if args.ablate is not None:
+        prev = json.loads(args.ablate.read_text())
+        abl = {}
+        for fold, (train, test) in folds.items():
+            print(f"\nablation, fold {fold}", flush=True)
+            abl[fold] = ablation(train, test, DecisionParams(**prev[fold]["params"]))
+        args.out.write_text(json.dumps(abl, indent=1))
+        return 0
     results: dict[str, Any] = {}
     for fold, (train, test) in {"A (fit Neon + sim101; report PI + sim0)": (neon + runs["sim101"], pi + runs["sim0"]),
                                 "B (fit PI + sim101; report Neon + sim0)": (pi + runs["sim101"], neon + runs["sim0"])}.items():
@@ -379,6 +468,9 @@ def main() -> int:
                       "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,
                       "eval_sim0": report(runs["sim0"], params, ev, "shipped: simulator evaluation seeds")["summary"],
                       "in_sample_real": report(neon + pi, params, ev, "shipped: real clips (IN-SAMPLE)")["summary"]}
+    results["all"]["interaction"] = interaction(params, ev, participants=2 if args.quick else 9)
+    results["all"]["evidence_repr"] = repr(ev)
+    results["all"]["params_repr"] = repr(params)
     args.out.write_text(json.dumps(results, indent=1, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
     print(f"\nwrote {args.out} in {time.time() - t0:.0f} s")
     return 0

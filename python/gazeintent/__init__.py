@@ -10,6 +10,7 @@ from __future__ import annotations
 from gazeintent._core import *  # noqa: F401,F403  (the kernel API, documented in _core.pyi)
 from gazeintent._core import __version__
 from gazeintent.gesture import GestureConfig, GestureConfirmer
+from gazeintent.decision import DecisionModel, default_classifier
 from gazeintent.intent import GazeEMD
 from gazeintent.types import (
     Decision,
@@ -24,6 +25,8 @@ from gazeintent.types import (
 __all__ = [
     "__version__",
     "GazeEMD",
+    "DecisionModel",
+    "default_classifier",
     "GestureConfig",
     "GestureConfirmer",
     "Decision",

@@ -11,6 +11,7 @@ name               what
 ``fixation``       online I-DT fixation (Pupil's thresholds) whose centre is inside the box
 ``hitscan``        gaze inside the box for ``run_length`` consecutive samples (5)
 ``inbox``          the gaze point inside the box (HitScan with a run of 1)
+``model``          the decision model: Bayesian filter over EMD, angle to the box and dwell
 =================  ======================================================================
 
 The offline fixation baseline (Pupil Player's detector over the whole recording) needs the
@@ -87,3 +88,6 @@ def make_classifier(name: str, camera: CameraIntrinsics | None = None, seed: int
     except KeyError:
         raise ValueError(f"unknown method {name!r}; choose one of {', '.join(_REGISTRY)}") from None
     return make(camera, seed)
+
+
+register("model", lambda camera, seed: __import__("gazeintent.decision").decision.DecisionModel(camera, seed=seed))

@@ -53,8 +53,8 @@ Implicit recalibration (optional, ``recalibrate_s > 0``)
     between the smoothed gaze and the nearest point of that object's box shrunk by
     ``recal_margin`` of its size is folded into a slowly varying calibration offset (time
     constant ``recalibrate_s``, magnitude at most ``recal_max_deg``), which is subtracted from
-    every later sample. Off by default: see docs/evaluation.md, "Decision model", for what it
-    measured.
+    every later sample. On by default (2 s): see docs/evaluation.md, "Decision model", for what
+    it measured.
 
 The decision is the state of highest posterior; ``Decision.distances[j] = 1 − p(j)``. The
 defaults of :class:`DecisionParams` and :data:`DEFAULT_EVIDENCE` were fitted by
@@ -98,7 +98,8 @@ class DecisionParams:
 
     switch_rate:
         1/s. Rate at which the person re-draws what they look at (a switch costs probability
-        ``1 − exp(−switch_rate·dt)``). Fitted (grid search maximising kappa on the fit data).
+        ``1 − exp(−switch_rate·dt)``). Fitted: grid {0.3, 1, 3} maximising the objective of
+        ``benches/fit_decision.py`` (kappa on real clips and simulator, flips penalised); 3/s.
     evidence_rate:
         1/s. Independent observations one second of gaze is worth (tempers the per-sample
         evidence, whose samples are correlated). Fitted with ``switch_rate``.
@@ -112,7 +113,8 @@ class DecisionParams:
         80 ms), short enough to follow a saccade to the next object within ~0.2 s.
     tolerance_deg:
         degrees. The calibration error the ``angle_excess`` cue tolerates (head-mounted
-        trackers: 1.5–2.5° common in the field, the evaluation injects up to 5°).
+        trackers: 1.5–2.5° common in the field, the evaluation injects up to 5°). Fitted on the
+        grid {2, 3, 4}: 2°.
     emd_cap:
         box diagonals. GazeEMD distances above it (and inf: empty window) count as this value;
         beyond ~2 diagonals the EMD only says "far", which the angles already say.
@@ -126,8 +128,8 @@ class DecisionParams:
         s. Longer gaps between usable samples are treated as this long (a tracking loss must
         not let the transition forget everything at once).
     recalibrate_s:
-        s. Time constant of the implicit recalibration; 0 = off (the default, see module
-        docstring).
+        s. Time constant of the implicit recalibration; 0 = off. Fitted on {0, 2}: every fit
+        chose 2 s (what it changes: docs/evaluation.md, "Decision model").
     recal_confidence:
         posterior probability above which the believed object teaches the offset.
     recal_margin:
@@ -137,16 +139,16 @@ class DecisionParams:
         degrees. Bound on the estimated offset's magnitude (beyond what calibration error does).
     """
 
-    switch_rate: float = 1.0
+    switch_rate: float = 3.0
     evidence_rate: float = 40.0
     llr_cap: float = 8.0
     smooth_s: float = 0.08
-    tolerance_deg: float = 3.0
+    tolerance_deg: float = 2.0
     emd_cap: float = 2.0
     angle_cap: float = 8.0
     min_confidence: float = 0.6
     max_dt: float = 0.1
-    recalibrate_s: float = 0.0
+    recalibrate_s: float = 2.0
     recal_confidence: float = 0.95
     recal_margin: float = 0.5
     recal_max_deg: float = 6.0
@@ -201,8 +203,18 @@ class Evidence:
         return 1.0 / (1.0 + np.exp(-z))
 
 
-# Fitted by benches/fit_decision.py (see there and docs/evaluation.md for on what).
-DEFAULT_EVIDENCE = Evidence(weights=(-0.8, -0.4, -1.5, -1.0), bias=1.0, base_rate=0.3, source="placeholder")
+# Fitted by benches/fit_decision.py on both real clips (hand and detector boxes of the Neon clip,
+# hand boxes of the PI clip; each under 17 calibration conditions: none, 2.5° and 5° in 8
+# directions) + the simulator's tuning participants (base seed 101). Held-out figures (fit on one
+# clip, scored on the other and on the evaluation seeds) are in docs/evaluation.md.
+# Units: weights per degree (angle cues) and per box diagonal (EMD); bias in nats.
+DEFAULT_EVIDENCE = Evidence(
+    weights=(-1.5260873069456262, -0.4812009742064744, 1.1760609432385896, -1.7665999041885343),
+    bias=3.337926570037029,
+    base_rate=0.5902858337705531,
+    source="benches/fit_decision.py: Neon clip (hand + detector boxes) + PI clip (hand boxes), 17 offset "
+           "conditions each, + simulator tuning seeds 101",
+)
 DEFAULT_PARAMS = DecisionParams()
 
 
@@ -492,12 +504,19 @@ class DecisionModel:
             raise ValueError(f"emd_interval_s must be ≥ 0, got {emd_interval_s!r}")
         self.emd_interval_s = float(emd_interval_s)
         self._emd_last: tuple[float, ...] | None = None
+        self._emd_geom: Geometry | None = None  # the objects _emd_last is for
         self._emd_t = -math.inf
 
     @property
     def params(self) -> DecisionParams:
         """The filter's parameters."""
         return self.filter.params
+
+    @property
+    def dropped(self) -> dict[str, int]:
+        """Gaze samples the inner GazeEMD's window dropped so far, by reason (nan,
+        low_confidence, blink, out_of_order) — the same samples the filter takes no evidence from."""
+        return self.emd.dropped
 
     @property
     def posterior(self) -> dict[int | None, float]:
@@ -551,11 +570,12 @@ class DecisionModel:
             return self._decision(d.timestamp)
         for g in samples:
             changed = first and (frame is not None or detections is not None)
-            if (changed or self._emd_last is None or not (0.0 <= g.timestamp - self._emd_t < self.emd_interval_s)):
+            if (changed or self._emd_last is None or self._emd_geom is not geom
+                    or not (0.0 <= g.timestamp - self._emd_t < self.emd_interval_s)):
                 d = self.emd.update(frame if first else None, detections if first else None, [g],
                                     eye_events=events if first else None)
                 emd = tuple(d.distances.get(k, math.inf) for k in geom.ids)
-                self._emd_last = emd
+                self._emd_last, self._emd_geom = emd, geom
                 if math.isfinite(g.timestamp):
                     self._emd_t = g.timestamp
             else:

@@ -5,7 +5,8 @@ table (:mod:`gazeintent.scene`, real photographs, seen from closer than in the e
 ``DEMO_SCALE``) and then selects objects with the eye gesture.
 Per world frame the detector (YOLOv3-tiny, when ``gazeintent fetch-model`` has installed it; else
 the scene's ground-truth boxes — the output says which) finds the objects, the object tracker gives
-them stable ids, GazeEMD decides per gaze sample which object is looked at, the fixation
+them stable ids, the default classifier (:func:`gazeintent.default_classifier`) decides per gaze
+sample which object is looked at, the fixation
 baseline runs alongside for comparison, the GestureConfirmer turns eye closures into selections
 and each selection goes to the robot pick executor over the ``none`` link in dry-run (nothing is
 sent anywhere). Writes DIR/summary.json and DIR/scene.png.
@@ -24,7 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from gazeintent.evaluation import kappa, match_selections
-from gazeintent.intent import GazeEMD
+from gazeintent.decision import default_classifier
 from gazeintent.scene import Scene, table_scene
 from gazeintent.simulate import FRAME_HZ, Segment, camera, make_participant, simulate
 from gazeintent.types import Detection, GazeSample, Selection
@@ -108,7 +109,7 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
     det_every = max(1, int(round(FRAME_HZ / DETECTOR_HZ)))  # the tracker carries boxes in between
     # The one per-sample step (gazeintent.pipeline), with the detector and tracker when there is
     # a detector; the fixation baseline gets the very same tracked objects.
-    emd_pipe = Pipeline(GazeEMD(seed=seed), GestureConfirmer(),
+    emd_pipe = Pipeline(default_classifier(camera(), seed=seed), GestureConfirmer(),
                         detector=detector.detect if detector is not None else None, detect_every=det_every)
     fix_pipe = Pipeline(FixationClassifier(camera()))
     # track id -> scene object id (by IoU with the ground-truth boxes), for scoring only.
@@ -258,7 +259,7 @@ def _plot(scene: Scene, rec: Any, pred: np.ndarray, dets: list[Detection], track
     idx = np.flatnonzero(ok)[::step]
     plots.scene_overview(scene.image, boxes, np.stack([rec.x[idx], rec.y[idx]], 1),
                          [names.get(int(p)) if p >= 0 else None for p in pred[idx]], path,
-                         title=f"gaze coloured by GazeEMD's decision (grey: none); boxes: {source.split(' (')[0]}")
+                         title=f"gaze coloured by the default classifier's decision (grey: none); boxes: {source.split(' (')[0]}")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

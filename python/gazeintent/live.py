@@ -438,8 +438,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="default (YOLOv3-tiny COCO, see 'gazeintent fetch-model'), an .onnx path, "
                              "'scene' (the sim's ground-truth boxes) or 'none'")
     parser.add_argument("--classes", nargs="+", default=None, help="keep only these detector classes")
+    parser.add_argument("--method", default="default",
+                        help="classifier: default (gazeintent.default_classifier: the decision model), emd "
+                             "(GazeEMD with --measure) or any name of gazeintent.classifiers.METHODS")
     parser.add_argument("--measure", default="emd", choices=("emd", "kl", "bhattacharyya"),
-                        help="distance between hypothetic and real gaze (default emd)")
+                        help="GazeEMD's distance between hypothetic and real gaze with --method emd (default emd)")
     parser.add_argument("--gesture", default=None, choices=("confidence", "blinks", "aperture"),
                         help="closed-eye evidence (default: confidence for Pupil; for Neon eyelid aperture, "
                              "or blink events when the recording has no aperture)")
@@ -518,17 +521,23 @@ def _detector(args: argparse.Namespace, scene: Any) -> DetectFn | None:
 
 
 def make_pipeline(detector: DetectFn | None, measure: str = "emd", gesture: str = "confidence",
-                  event_padding: float = 0.0, track: bool = True) -> Pipeline:
+                  event_padding: float = 0.0, track: bool = True, method: str = "default",
+                  camera: Any = None) -> Pipeline:
     """The pipeline ``gazeintent run`` uses: ``detector`` (merged, tracked unless ``track`` is
-    False), GazeEMD with ``measure``'s tuned defaults, the eye gesture from ``gesture``
-    evidence, errors counted rather than raised (a live loop goes on)."""
+    False), the classifier ``method`` (``"default"``: :func:`gazeintent.default_classifier` with
+    the world ``camera``'s intrinsics; ``"emd"``: GazeEMD with ``measure``'s tuned defaults; else
+    :func:`gazeintent.classifiers.make_classifier`), the eye gesture from ``gesture`` evidence,
+    errors counted rather than raised (a live loop goes on)."""
+    from gazeintent.classifiers import make_classifier
+    from gazeintent.decision import default_classifier
     from gazeintent.gesture import GestureConfig, GestureConfirmer
     from gazeintent.intent import GazeEMD
 
     confirmer = GestureConfirmer(GestureConfig(source=gesture, event_padding=event_padding,  # type: ignore[arg-type]
                                                on_backwards="skip"))
-    return Pipeline(GazeEMD(measure=measure), confirmer, detector=detector,  # type: ignore[arg-type]
-                    track=track, errors="count")
+    clf = (default_classifier(camera) if method == "default" else
+           GazeEMD(measure=measure) if method == "emd" else make_classifier(method, camera))  # type: ignore[arg-type]
+    return Pipeline(clf, confirmer, detector=detector, track=track, errors="count")
 
 
 def _default_gesture(source: GazeSource) -> str:
@@ -598,14 +607,18 @@ def main(args: argparse.Namespace) -> int:
         detector = _detector(args, scene)
         pipeline = None
         if detector is not None:
-            from gazeintent.intent import GazeEMD
+            from gazeintent import camera as cams, simulate
 
-            _check_classifier(lambda: GazeEMD(measure=args.measure))
+            # The world camera for the methods working in degrees: the tracker's default intrinsics
+            # (a recording: None, the model then assumes a nominal pinhole of the frame size).
+            cam = {"sim": simulate.camera(), "pupil": cams.PUPIL_CORE_WORLD_1280x720,
+                   "neon": cams.NEON_SCENE_1600x1200}.get(kind)
+            _check_classifier(lambda: make_pipeline(None, args.measure, method=args.method, camera=cam).classifier)
             gesture_source = args.gesture or _default_gesture(source)
             padding = PUPIL_BLINK_EVENT_PADDING if gesture_source == "blinks" and kind in ("pupil", "sim") else 0.0
             # The sim's scene boxes carry their object ids already; a real detector's boxes are tracked.
             pipeline = make_pipeline(detector, measure=args.measure, gesture=gesture_source,
-                                     event_padding=padding, track=args.detector != "scene")
+                                     event_padding=padding, track=args.detector != "scene", method=args.method, camera=cam)
         if args.picks is not None:
             from gazeintent.robot import PickExecutor, load_pick_config, make_link
 
