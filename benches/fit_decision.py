@@ -48,11 +48,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from gazeintent import realdata
 from gazeintent.classifiers import make_classifier
 from gazeintent.decision import (
-    CUE_NAMES,
     DEFAULT_EVIDENCE,
     DEFAULT_PARAMS,
     DecisionModel,
@@ -177,7 +175,12 @@ def real_runs(clip_name: str, source: str, cache: dict[str, Any], conditions: li
 
 def sim_runs(base_seed: int, participants: int, quick: bool) -> list[Run]:
     """Observing Objects recordings of one seed set: truth "obj" on object 1, else "none"."""
-    from gazeintent.evaluation import EvalConfig, observing_recordings, participant_seed, run_recording
+    from gazeintent.evaluation import (
+        EvalConfig,
+        observing_recordings,
+        participant_seed,
+        run_recording,
+    )
     from gazeintent.simulate import camera
 
     cfg = EvalConfig.quick(base_seed) if quick else EvalConfig(participants=participants, seed=base_seed)
@@ -226,7 +229,12 @@ def score(run: Run, pred: list[str | None]) -> dict[str, float]:
     else:
         k = realdata.cohen_kappa(run.truth, pred)
         acc = realdata.accuracy(run.truth, pred)
-    return {"kappa": k, "accuracy": acc, "flips_per_s": realdata.flips_per_second(run.times, run.truth, pred)}
+    lat = [x.latency for x in realdata.time_to_correct(run.times, run.truth, pred)]
+    never = sum(1 for v in lat if v is None)
+    got = [v for v in lat if v is not None]
+    return {"kappa": k, "accuracy": acc, "flips_per_s": realdata.flips_per_second(run.times, run.truth, pred),
+            "time_to_correct_median_s": float(np.median(got)) if got else math.nan, "looks_never_correct": never,
+            "looks": len(lat)}
 
 
 def cue_table(runs: list[Run], params: DecisionParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -318,7 +326,11 @@ def report(runs: list[Run], params: DecisionParams, ev: Evidence, title: str) ->
             fl = np.array([x[m]["flips_per_s"] for x in rs], dtype=float)
             k0 = rs[0][m]["kappa"] if "offset" in rs[0] else float("nan")
             line[m] = {"kappa_no_offset": k0, "kappa_median": float(np.nanmedian(ks)), "kappa_min": float(np.nanmin(ks)),
-                       "flips_median": float(np.nanmedian(fl)), "flips_max": float(np.nanmax(fl))}
+                       "flips_median": float(np.nanmedian(fl)), "flips_max": float(np.nanmax(fl)),
+                       "accuracy_median": float(np.nanmedian([x[m]["accuracy"] for x in rs])),
+                       "time_to_correct_median_s": float(np.nanmedian([x[m]["time_to_correct_median_s"] for x in rs])),
+                       "looks_never_correct": int(sum(x[m]["looks_never_correct"] for x in rs)),
+                       "looks": int(sum(x[m]["looks"] for x in rs))}
         if not rs[0].get("clip"):
             objs = sorted({x["run"].rsplit("/", 1)[-1] for x in rs})
             line["per_object_median"] = {m: {o: float(np.nanmedian([x[m]["kappa"] for x in rs if x["run"].endswith("/" + o)]))
@@ -333,7 +345,8 @@ def report(runs: list[Run], params: DecisionParams, ev: Evidence, title: str) ->
         for m in ("model",) + BASELINES + ("oracle",):
             v = line[m]
             print(f"   {m:<8} κ0 {v['kappa_no_offset']:6.3f}  κ median {v['kappa_median']:6.3f}  κ min {v['kappa_min']:6.3f}  "
-                  f"flips/s median {v['flips_median']:5.2f} max {v['flips_max']:5.2f}")
+                  f"flips/s median {v['flips_median']:5.2f} max {v['flips_max']:5.2f}  acc median {v['accuracy_median']:.3f}  "
+                  f"time-to-correct median {v['time_to_correct_median_s']:.3f} s, never right {v['looks_never_correct']}/{v['looks']} looks")
         if "model_at_least_best_baseline" in line:
             print(f"   model ≥ best baseline in {line['model_at_least_best_baseline']} conditions")
     return {"rows": rows, "summary": summary}
@@ -369,10 +382,20 @@ def ablation(train: list[Run], test: list[Run], params: DecisionParams) -> dict[
 def interaction(params: DecisionParams, ev: Evidence, participants: int = 9, base_seed: int = 0) -> dict[str, Any]:
     """Table II (the paper's Interaction experiment, as ``gazeintent.evaluation``) for GazeEMD and
     the model with these parameters, on the same recordings, each with its own GestureConfirmer."""
-    from gazeintent.evaluation import EvalConfig, match_selections, participant_seed, run_recording
+    from gazeintent.evaluation import (
+        EvalConfig,
+        match_selections,
+        participant_seed,
+        run_recording,
+    )
     from gazeintent.gesture import GestureConfirmer
     from gazeintent.scene import table_scene
-    from gazeintent.simulate import camera, interaction_script, make_participant, simulate
+    from gazeintent.simulate import (
+        camera,
+        interaction_script,
+        make_participant,
+        simulate,
+    )
 
     cfg = EvalConfig(participants=participants, seed=base_seed)
     scene = table_scene()

@@ -10,11 +10,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from gazeintent.camera import CameraIntrinsics
 from gazeintent.decision import (
     CUE_NAMES,
-    DEFAULT_EVIDENCE,
     DEFAULT_PARAMS,
     DecisionModel,
     DecisionParams,
@@ -68,7 +66,7 @@ def test_switch_cost_is_per_second_not_per_sample():
     post = []
     for dt in (0.005, 0.02):
         f = GazeFilter()
-        n = int(round(0.2 / dt))
+        n = round(0.2 / dt)
         for s in _steps(geom, [_centre(A)] * n, dt=dt):
             f.step(s)
         post.append(f.posterior[1])

@@ -24,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from gazeintent.camera import CameraIntrinsics
+from gazeintent.decision import DecisionModel
 from gazeintent.pipeline import Classifier
 
 __all__ = ["METHODS", "make_classifier", "register"]
@@ -90,4 +91,4 @@ def make_classifier(name: str, camera: CameraIntrinsics | None = None, seed: int
     return make(camera, seed)
 
 
-register("model", lambda camera, seed: __import__("gazeintent.decision").decision.DecisionModel(camera, seed=seed))
+register("model", lambda camera, seed: DecisionModel(camera, seed=seed))

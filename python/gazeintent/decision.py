@@ -64,6 +64,7 @@ docs/evaluation.md).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
@@ -72,7 +73,14 @@ from typing import Any
 import numpy as np
 
 from gazeintent.camera import CameraIntrinsics
-from gazeintent.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample
+from gazeintent.types import (
+    Decision,
+    Detection,
+    EyeEvent,
+    EyeEventKind,
+    Frame,
+    GazeSample,
+)
 
 __all__ = [
     "DecisionModel",
@@ -237,26 +245,47 @@ class Geometry:
     scale: tuple[tuple[float, float], ...]
 
 
+@functools.lru_cache(maxsize=16)
+def _scale_grid(camera: CameraIntrinsics) -> tuple[float, float, int, int, np.ndarray, np.ndarray]:
+    """Degrees per pixel (x and y) on a grid of 65 × 49 points over the image, from the rays
+    through each point and points 4 px right and below it (one vectorised undistortion per
+    camera, cached): the local scale varies smoothly with the lens distortion, so bilinear
+    interpolation between grid points is within a fraction of a percent of the direct rays."""
+    nx, ny, h = 65, 49, 4.0
+    xs = np.linspace(0.0, float(camera.width), nx)
+    ys = np.linspace(0.0, float(camera.height), ny)
+    gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+    r0 = camera.pixel_to_ray(gx, gy)
+    rx = camera.pixel_to_ray(gx + h, gy)
+    ry = camera.pixel_to_ray(gx, gy + h)
+    kx = np.degrees(np.arccos(np.clip(np.sum(r0 * rx, axis=1), -1.0, 1.0))) / h
+    ky = np.degrees(np.arccos(np.clip(np.sum(r0 * ry, axis=1), -1.0, 1.0))) / h
+    return (float(xs[1] - xs[0]), float(ys[1] - ys[0]), nx, ny, kx.reshape(ny, nx), ky.reshape(ny, nx))
+
+
+def _interp(grid: np.ndarray, fx: float, fy: float) -> float:
+    nx, ny = grid.shape[1], grid.shape[0]
+    fx = min(max(fx, 0.0), nx - 1.0)
+    fy = min(max(fy, 0.0), ny - 1.0)
+    i, j = min(int(fx), nx - 2), min(int(fy), ny - 2)
+    ax, ay = fx - i, fy - j
+    top = grid[j, i] * (1 - ax) + grid[j, i + 1] * ax
+    bot = grid[j + 1, i] * (1 - ax) + grid[j + 1, i + 1] * ax
+    return float(top * (1 - ay) + bot * ay)
+
+
 def box_geometry(detections: Sequence[Detection], ids: Sequence[int], camera: CameraIntrinsics) -> Geometry:
-    """The :class:`Geometry` of ``detections`` (named by ``ids``) through ``camera``: degrees per
-    pixel from the rays through each box centre and points ``h`` pixels right and below it
-    (``h`` = a tenth of the box size, at least 2 px) — the lens distortion varies little over
-    that span, so pixel offsets from the box convert to visual angle by one multiplication per
-    axis on the per-sample path."""
+    """The :class:`Geometry` of ``detections`` (named by ``ids``) through ``camera``: the local
+    degrees per pixel at each box centre (interpolated on the camera's cached grid,
+    :func:`_scale_grid`), so that pixel offsets from the box convert to visual angle by one
+    multiplication per axis on the per-sample path."""
     if not detections:
         return Geometry((), (), (), ())
+    dx, dy, _, _, kx, ky = _scale_grid(camera)
     scale = []
     for d in detections:
         cx, cy = d.center
-        hx, hy = max(d.width / 10.0, 2.0), max(d.height / 10.0, 2.0)
-        # Scalar rays (pixel_to_ray_one): three per box cost microseconds, where the vectorised
-        # undistortion's numpy overhead costs half a millisecond per frame.
-        r0 = camera.pixel_to_ray_one(cx, cy)
-        rx = camera.pixel_to_ray_one(cx + hx, cy)
-        ry = camera.pixel_to_ray_one(cx, cy + hy)
-        ax = math.degrees(math.acos(min(1.0, sum(a * b for a, b in zip(r0, rx))))) / hx
-        ay = math.degrees(math.acos(min(1.0, sum(a * b for a, b in zip(r0, ry))))) / hy
-        scale.append((ax, ay))
+        scale.append((_interp(kx, cx / dx, cy / dy), _interp(ky, cx / dx, cy / dy)))
     return Geometry(tuple(int(i) for i in ids), tuple(d.label for d in detections),
                     tuple((d.x0, d.y0, d.x1, d.y1) for d in detections), tuple(scale))
 
@@ -505,6 +534,8 @@ class DecisionModel:
         self.emd_interval_s = float(emd_interval_s)
         self._emd_last: tuple[float, ...] | None = None
         self._emd_geom: Geometry | None = None  # the objects _emd_last is for
+        if camera is not None:
+            _scale_grid(camera)  # built once per camera (~0.1 s), here rather than on the gaze path
         self._emd_t = -math.inf
 
     @property
@@ -533,7 +564,9 @@ class DecisionModel:
         return self.camera
 
     def prepare(self, frame: Frame | np.ndarray, detections: Sequence[Detection]) -> None:
-        """The per-frame saliency work of the inner GazeEMD (the pipeline's worker calls it)."""
+        """The per-frame saliency work of the inner GazeEMD (the pipeline's worker calls it); the
+        first call also builds the camera's degrees-per-pixel grid off the gaze path."""
+        _scale_grid(self._camera_for(frame))
         self.emd.prepare(frame, detections)
 
     def update(self, frame: Frame | np.ndarray | None, detections: Sequence[Detection] | None,
