@@ -11,6 +11,7 @@ from gazeintent._core import *  # noqa: F401,F403  (the kernel API, documented i
 from gazeintent._core import __version__
 from gazeintent.classifiers import make_classifier
 from gazeintent.gesture import GestureConfig, GestureConfirmer
+from gazeintent.decision import DecisionModel, default_classifier
 from gazeintent.intent import GazeEMD, GazeEMDConfig
 from gazeintent.pipeline import Pipeline, Step, TrackedFrame
 from gazeintent.types import (
@@ -31,6 +32,8 @@ __all__ = [
     "Step",
     "TrackedFrame",
     "make_classifier",
+    "DecisionModel",
+    "default_classifier",
     "GestureConfig",
     "GestureConfirmer",
     "Decision",
