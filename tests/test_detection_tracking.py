@@ -47,6 +47,19 @@ def test_a_miss_of_one_second_keeps_the_id_and_the_box_then_expires() -> None:
     assert out2[69] == [] and out2[-1][0].track_id != tid
 
 
+def test_a_slow_detector_does_not_end_tracks_by_being_slow() -> None:
+    # One detector result every 1.5 s (a loaded machine), the object missed by two of them: the
+    # track lives on, since only min_misses (3) results in a row that miss it can end it.
+    tr = ObjectTracker(TrackerConfig(max_lost=2.0, min_misses=3))
+    times = [0.0, 0.03, 1.5, 3.0, 4.5]
+    results = [[box(200, 200)], [box(200, 200)], [], [], [box(201, 200)]]
+    out = [tr.update(d, t) for d, t in zip(results, times)]
+    assert len({o.track_id for objs in out[1:] for o in objs}) == 1 and len(out[-1]) == 1
+    # three misses in a row past max_lost do end it
+    out = [tr.update([], t) for t in (6.0, 7.5, 9.0)]
+    assert out[-1] == []
+
+
 def test_nested_box_size_jumps_and_misclassified_frames_keep_one_id_and_label() -> None:
     tr = ObjectTracker()
     outer, inner = box(500, 500, 200, 400, "cell phone", 0.8), box(505, 520, 110, 270, "cell phone", 0.7)
@@ -94,6 +107,8 @@ def test_predict_carries_boxes_between_detector_runs_and_timestamps_must_not_go_
 def test_bad_parameters() -> None:
     with pytest.raises(ValueError, match="min_hits"):
         TrackerConfig(min_hits=0)
+    with pytest.raises(ValueError, match="min_misses"):
+        TrackerConfig(min_misses=0)
     with pytest.raises(ValueError, match="high_score"):
         TrackerConfig(high_score=0)
     with pytest.raises(ValueError, match="max_lost"):

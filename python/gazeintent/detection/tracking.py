@@ -21,8 +21,10 @@ calls the same box "train" or "person". A greedy IoU tracker gave that phone ten
   one on its size (time-aware: velocities are pixels per second), so the box is smoothed and
   predicted at the next frame's time.
 * **tracks survive misses** of up to ``max_lost`` seconds (default 2 s, above the 1.03 s miss
-  measured on the Neon clip); while lost, a track's box is held where the filter last put it and
-  is still reported (the person may well keep looking at an object the detector misses).
+  measured on the Neon clip), and in any case until ``min_misses`` detector results in a row
+  have missed them: a detector slowed down by a busy machine (one result a second) must not end
+  tracks by being slow. While lost, a track's box is held where the filter last put it and is
+  still reported (the person may well keep looking at an object the detector misses).
 * **a label by vote**: each matched box adds its score to its class's tally; the track's label
   is the class with the largest tally, so one misclassified frame neither opens a track nor
   renames it.
@@ -85,7 +87,8 @@ class TrackerConfig:
     ``nested_weight``: how much a nested box counts (intersection over the smaller box × this).
     ``class_penalty``: subtracted from the similarity when the box's class is not the track's
     label. ``max_lost``: how long a confirmed track survives without a matching box.
-    ``min_hits``: matched boxes before a track is reported. ``pos_gain``/``vel_gain``: the α and
+    ``min_misses``: detector results in a row that must miss a lost track before it is dropped,
+    however long it has been lost. ``min_hits``: matched boxes before a track is reported. ``pos_gain``/``vel_gain``: the α and
     β of the centre filter (α = 0.6: a new box moves the centre most of the way, the rest is
     smoothing of the detector's jitter); ``size_gain``: α of the size filter (slower, so the
     nested-box flips of a detector change the size gradually); ``hold_velocity``: how long a lost
@@ -97,6 +100,7 @@ class TrackerConfig:
     nested_weight: float = 0.6
     class_penalty: float = 0.3
     max_lost: float = 2.0
+    min_misses: int = 3
     min_hits: int = 2
     pos_gain: float = 0.6
     vel_gain: float = 0.2
@@ -113,8 +117,10 @@ class TrackerConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"TrackerConfig.{name} must be a finite number ≥ 0, got {v!r}")
-        if not (isinstance(self.min_hits, int) and self.min_hits >= 1):
-            raise ValueError(f"TrackerConfig.min_hits must be an integer ≥ 1, got {self.min_hits!r}")
+        for name in ("min_hits", "min_misses"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"TrackerConfig.{name} must be an integer ≥ 1, got {v!r}")
         if not (self.frame_period > 0 and math.isfinite(self.frame_period)):
             raise ValueError(f"TrackerConfig.frame_period must be > 0, got {self.frame_period!r}")
 
@@ -133,6 +139,7 @@ class Track:
     t: float
     last_seen: float
     hits: int = 1
+    misses: int = 0  # detector results in a row without a matching box
     votes: dict[str, float] = field(default_factory=dict)
     class_ids: dict[str, int] = field(default_factory=dict)
     score: float = 0.0
@@ -236,6 +243,7 @@ class ObjectTracker:
         track.last_seen = t
         track.t = t
         track.hits += 1
+        track.misses = 0
         track.score = det.score
         track.votes[det.label] = track.votes.get(det.label, 0.0) + det.score
         track.class_ids.setdefault(det.label, det.class_id)
@@ -284,6 +292,8 @@ class ObjectTracker:
         pairs2, un_t2, _ = self._match(rest_tracks, low)
         for ti, di in pairs2:
             self._correct(rest_tracks[ti], low[di], t)
+        for ti in un_t2:
+            rest_tracks[ti].misses += 1
         # Tentative tracks: matched by the remaining high-score boxes, else dropped.
         left_high = [high[i] for i in un_h]
         pairs3, _, un_new = self._match(self._tentative, left_high)
@@ -296,17 +306,21 @@ class ObjectTracker:
         for di in un_new:
             tr = self._new_track(left_high[di], t)
             (self.tracks if cfg.min_hits <= 1 else self._tentative).append(tr)
-        self.tracks = [tr for tr in self.tracks if t - tr.last_seen <= cfg.max_lost]
+        self.tracks = [tr for tr in self.tracks if self._alive(tr, t)]
         return self._objects()
 
     def predict(self, timestamp: float) -> list[Detection]:
         """The objects in force at ``timestamp`` without a new detector result (frames the
-        detector skipped). Tracks lost for longer than ``max_lost`` by then are dropped."""
+        detector skipped). A track lost for longer than ``max_lost`` that ``min_misses`` detector
+        results have missed is dropped."""
         t = self._time(timestamp)
         for tr in self.tracks + self._tentative:
             self._advance(tr, t)
-        self.tracks = [tr for tr in self.tracks if t - tr.last_seen <= self.config.max_lost]
+        self.tracks = [tr for tr in self.tracks if self._alive(tr, t)]
         return self._objects()
+
+    def _alive(self, track: Track, t: float) -> bool:
+        return t - track.last_seen <= self.config.max_lost or track.misses < self.config.min_misses
 
     def _objects(self) -> list[Detection]:
         return [tr.detection() for tr in sorted(self.tracks, key=lambda tr: tr.track_id)]
