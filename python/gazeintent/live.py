@@ -95,6 +95,11 @@ class LiveStatus:
         src = self.source.state
         if self.source.state == "reconnecting":
             src += f" {self.source.current_gap:.1f}s"
+        if self.source.gaps:
+            src += f" (outages {len(self.source.gaps)}, last {self.source.gaps[-1]:.1f}s)"
+        epochs = getattr(self.source, "epochs", None)
+        if epochs:  # the tracker's clock restarted: timestamps are re-based from then on
+            src += f" (clock epoch {epochs[-1].index}: re-based by {epochs[-1].shift:+.3f}s)"
         line = (f"{src} | gaze {self.gaze_hz:5.1f} Hz | frames {self.frame_hz:4.1f} | det {self.detect_hz:4.1f} Hz | "
                 f"latency p50 {self.latency_p50_ms:.2f} p99 {self.latency_p99_ms:.2f} ms | "
                 f"objects {self.objects} | target {self.target} | selections {self.selections} | "
