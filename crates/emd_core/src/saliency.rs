@@ -225,15 +225,13 @@ pub fn saliency_vsf_with(image: &ImageView<'_>, opts: VsfOptions) -> Result<Vec<
     Ok(out)
 }
 
-/// Reusable scratch memory of [`saliency_vsf_into`] (about 5 bytes per pixel plus the padded
-/// integral image, 4·(H+1)·(W+241) bytes). Reusing it across frames avoids the allocation and
+/// Reusable scratch memory of [`saliency_vsf_into`] (1 byte per pixel plus the padded integral
+/// image, 4·(H+1)·(W+241) bytes; the on/off sums live in the output buffer). Reusing it across frames avoids the allocation and
 /// page-fault cost of fresh buffers, which is a sizeable part of a ~1 ns/pixel kernel.
 #[derive(Default, Debug)]
 pub struct VsfWorkspace {
     gray: Vec<u8>,
     integral: Vec<f32>,
-    on: Vec<u16>,
-    off: Vec<u16>,
 }
 
 impl VsfWorkspace {
@@ -244,12 +242,13 @@ impl VsfWorkspace {
 
     /// Bytes currently held.
     pub fn capacity_bytes(&self) -> usize {
-        self.gray.capacity() + 4 * self.integral.capacity() + 2 * (self.on.capacity() + self.off.capacity())
+        self.gray.capacity() + 4 * self.integral.capacity()
     }
 
     /// Sized buffers (every element is overwritten by the stages before it is read, except
-    /// integral row 0, which is cleared here).
-    fn buffers(&mut self, h: usize, w: usize) -> (&mut [u8], &mut [f32], &mut [u16], &mut [u16]) {
+    /// integral row 0, which is cleared here, and the LANES bytes of gray padding after the
+    /// last row, which stage 3's last block reads and discards).
+    fn buffers(&mut self, h: usize, w: usize) -> (&mut [u8], &mut [f32]) {
         fn sized<T: Copy + Default>(v: &mut Vec<T>, n: usize) -> &mut [T] {
             if v.len() < n {
                 v.resize(n, T::default());
@@ -259,7 +258,7 @@ impl VsfWorkspace {
         let stride = integral_stride(w);
         let integral = sized(&mut self.integral, (h + 1) * stride);
         integral[..stride].fill(0.0);
-        (sized(&mut self.gray, h * w), integral, sized(&mut self.on, h * w), sized(&mut self.off, h * w))
+        (sized(&mut self.gray, h * w + LANES), integral)
     }
 }
 
@@ -311,7 +310,7 @@ pub fn saliency_vsf_in(
     let threads = opts.threads.min(h.div_ceil(16)).min((h * w).div_ceil(opts.min_pixels_per_thread.max(1))).max(1);
     let bands = split_rows(h, threads);
     let stride = integral_stride(w);
-    let (gray, integral, on, off) = workspace.buffers(h, w);
+    let (gray, integral) = workspace.buffers(h, w);
 
     // Stage 1 (row bands): gray, two blurs, row prefix sums into integral rows 1..=H; with one
     // band the f32 integral along y is accumulated right away (stage 2 fused).
@@ -343,43 +342,37 @@ pub fn saliency_vsf_in(
         }
         run_parallel(per_part, |mut rows| dispatch::accumulate_rows(isa, &mut rows));
     }
-    // Stage 3 (row bands): on/off responses summed over the six scales.
+    // Stage 3 (row bands): on/off responses summed over the six scales, packed into `out`.
     let mut max_on = 0u16;
     let mut max_off = 0u16;
     {
         let gray: &[u8] = gray;
         let integral: &[f32] = integral;
-        let mut on_rest: &mut [u16] = on;
-        let mut off_rest: &mut [u16] = off;
+        let mut out_rest: &mut [f32] = out;
         let mut jobs = Vec::with_capacity(bands.len());
         for &(y0, y1) in &bands {
-            let (a, ar) = std::mem::take(&mut on_rest).split_at_mut((y1 - y0) * w);
-            let (b, br) = std::mem::take(&mut off_rest).split_at_mut((y1 - y0) * w);
-            on_rest = ar;
-            off_rest = br;
-            jobs.push((y0, y1, a, b));
+            let (o, r) = std::mem::take(&mut out_rest).split_at_mut((y1 - y0) * w);
+            out_rest = r;
+            jobs.push((y0, y1, o));
         }
-        let maxima = run_parallel(jobs, |(y0, y1, a, b)| {
-            dispatch::scales_band(isa, gray, integral, h, w, y0, y1, a, b)
-        });
+        let maxima = run_parallel(jobs, |(y0, y1, o)| dispatch::scales_band(isa, gray, integral, h, w, y0, y1, o));
         for (a, b) in maxima {
             max_on = max_on.max(a);
             max_off = max_off.max(b);
         }
     }
-    // Stage 4 (row bands): normalisation through lookup tables into the output.
+    // Stage 4 (row bands): normalisation, in place.
     let luts = FinalLuts::new(max_on, max_off);
     {
         let luts = &luts;
-        let (on, off): (&[u16], &[u16]) = (on, off);
         let mut jobs = Vec::with_capacity(bands.len());
         let mut out_rest: &mut [f32] = out;
         for &(y0, y1) in &bands {
             let (o, r) = std::mem::take(&mut out_rest).split_at_mut((y1 - y0) * w);
             out_rest = r;
-            jobs.push((&on[y0 * w..y1 * w], &off[y0 * w..y1 * w], o));
+            jobs.push(o);
         }
-        run_parallel(jobs, |(a, b, o)| dispatch::finalize(isa, luts, a, b, o));
+        run_parallel(jobs, |o| dispatch::finalize(isa, luts, o));
     }
     Ok(())
 }
@@ -632,11 +625,12 @@ fn accumulate_rows_generic(rows: &mut [&mut [f32]]) {
     }
 }
 
-/// Stage 3 for rows `y0..y1`: the six centre–surround responses, summed, into `on`/`off`
-/// (band-local rows); returns the band maxima of on and off.
+/// Stage 3 for rows `y0..y1`: the six centre–surround responses, summed, packed as
+/// `on | off << 16` into the bits of the band's output rows (stage 4 unpacks them in place, so
+/// no separate on/off buffers travel through the caches); returns the band maxima of on and off.
 ///
-/// Pixels are processed in blocks of [`LANES`] with all six scales per block, so the on/off
-/// sums stay in vector registers; every block reads four integral rows per scale.
+/// Each row is one [`BlockKernel::row`] call: all six scales per block of [`LANES`] pixels, so
+/// the on/off sums and the running maxima stay in vector registers.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn scales_band_generic<K: BlockKernel>(
@@ -646,8 +640,7 @@ fn scales_band_generic<K: BlockKernel>(
     w: usize,
     y0: usize,
     y1: usize,
-    on: &mut [u16],
-    off: &mut [u16],
+    out: &mut [f32],
 ) -> (u16, u16) {
     let stride = integral_stride(w);
     let wl = w.div_ceil(LANES) * LANES;
@@ -661,56 +654,53 @@ fn scales_band_generic<K: BlockKernel>(
                 .collect()
         })
         .collect();
-    // Denominators `width·height − 1` per scale, recomputed only when the box height changes
-    // (near the top and bottom borders); exact small integers in f32.
+    // Columns [n − 1, W − n) have the full width 2n: when the box height changes (near the top
+    // and bottom borders) their denominator is one value, filled, and only the border columns
+    // are recomputed.
+    let full: [(usize, usize); 6] = std::array::from_fn(|si| {
+        let n = SURROUND_HALF_SIZES[si];
+        let (a, b) = (n - 1, w.saturating_sub(n));
+        if a < b {
+            (a, b)
+        } else {
+            (0, 0)
+        }
+    });
+    // Denominators `width·height − 1` per scale: exact small integers in f32.
     let mut dens: [Vec<f32>; 6] = std::array::from_fn(|_| vec![1.0f32; wl]);
     let mut den_h = [f32::NAN; 6];
-    let mut centre = vec![0.0f32; wl];
-    let mut row_on = vec![0i32; wl];
-    let mut row_off = vec![0i32; wl];
     let (mut max_on, mut max_off) = (0u16, 0u16);
     for (k, y) in (y0..y1).enumerate() {
-        for (c, &g) in centre.iter_mut().zip(&gray[y * w..(y + 1) * w]) {
-            *c = g as f32;
-        }
         // Per scale: box height, denominators, and the top and bottom integral rows (whole
         // padded rows; the kernels read the box corners at columns x ± n).
-        let mut heights = [0.0f32; 6];
         let mut rows: [[&[f32]; 2]; 6] = [[&[]; 2]; 6];
         for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
             let r1 = (y + 1).saturating_sub(n);
             let r2 = (y + n + 1).min(h);
-            heights[si] = (r2 - r1) as f32;
-            if den_h[si] != heights[si] {
-                den_h[si] = heights[si];
-                for (d, &wd) in dens[si].iter_mut().zip(&widths[si]) {
-                    *d = wd * heights[si] - 1.0;
+            let height = (r2 - r1) as f32;
+            if den_h[si] != height {
+                den_h[si] = height;
+                let (a, b) = full[si];
+                let (d, wd) = (&mut dens[si][..], &widths[si][..]);
+                let (d_left, d_rest) = d.split_at_mut(a);
+                let (d_mid, d_right) = d_rest.split_at_mut(b - a);
+                for (d, &wd) in d_left.iter_mut().zip(&wd[..a]).chain(d_right.iter_mut().zip(&wd[b..])) {
+                    *d = wd * height - 1.0;
                 }
+                d_mid.fill((2 * n) as f32 * height - 1.0);
             }
             // Whole padded rows (stride = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD).
             rows[si] = [&integral[r1 * stride..(r1 + 1) * stride], &integral[r2 * stride..(r2 + 1) * stride]];
         }
         let dens_rows: [&[f32]; 6] = std::array::from_fn(|si| &dens[si][..wl]);
-        let centre: &[f32] = &centre[..wl];
-        for b in 0..wl / LANES {
-            let x0 = b * LANES;
-            let (on_blk, off_blk) = (lanes_mut(&mut row_on, x0), lanes_mut(&mut row_off, x0));
-            // SAFETY: `dens_rows` and `centre` are exactly `wl` long and x0 + LANES ≤ wl
-            // (x0 = b·LANES with b < wl / LANES); the rows are `stride` = PAD + W + 1 + PAD +
-            // LANES ≥ PAD + 1 + wl + PAD long; K's instruction set was checked by the dispatch
-            // that instantiated this function for it.
-            unsafe { K::block(&rows, &dens_rows, centre, x0, on_blk, off_blk) };
-        }
-        let (o_on, o_off) = (&mut on[k * w..(k + 1) * w], &mut off[k * w..(k + 1) * w]);
-        // Sums of six u8 values: ≤ 1530, exact in u16.
-        for (o, &v) in o_on.iter_mut().zip(&row_on[..w]) {
-            *o = v as u16;
-        }
-        for (o, &v) in o_off.iter_mut().zip(&row_off[..w]) {
-            *o = v as u16;
-        }
-        max_on = o_on.iter().fold(max_on, |m, &v| m.max(v));
-        max_off = o_off.iter().fold(max_off, |m, &v| m.max(v));
+        let centre = &gray[y * w..];
+        assert!(centre.len() >= wl, "gray buffer padded for the last block");
+        // SAFETY: `dens_rows` are exactly `wl` long, `centre` at least `wl` (checked); the rows
+        // are `stride` = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD long; K's instruction
+        // set was checked by the dispatch that instantiated this function for it.
+        let (a, b) = unsafe { K::row(&rows, &dens_rows, centre, &mut out[k * w..(k + 1) * w]) };
+        max_on = max_on.max(a);
+        max_off = max_off.max(b);
     }
     (max_on, max_off)
 }
@@ -729,13 +719,8 @@ unsafe fn lanes_unchecked<T>(s: &[T], x0: usize) -> &[T; LANES] {
     unsafe { &*(s.as_ptr().add(x0) as *const [T; LANES]) }
 }
 
-#[inline(always)]
-fn lanes_mut<T>(s: &mut [T], x0: usize) -> &mut [T; LANES] {
-    (&mut s[x0..x0 + LANES]).try_into().expect("block inside the row")
-}
-
 /// Stage 3's innermost work, compiled per instruction set: the six centre–surround responses
-/// of one block of [`LANES`] pixels (module docs, step 4), summed into on and off.
+/// of one image row (module docs, step 4), summed into on and off, in blocks of [`LANES`].
 ///
 /// For every scale: `S = ((b_hi + t_lo) − b_lo) − t_hi` (the four integral corners), the
 /// surround mean `m = (S − c) / den`, `t = trunc(c − m)` with x86's conversion (NaN or
@@ -743,21 +728,18 @@ fn lanes_mut<T>(s: &mut [T], x0: usize) -> &mut [T; LANES] {
 /// |c − m| < 2²⁶), then `a = |t| mod 256` (OpenCV's u8 truncation) is added to on if t > 0,
 /// to off if t < 0. The kernels keep on + off and on, and subtract once per block.
 trait BlockKernel {
-    /// `rows[s]` = the top and bottom padded integral rows of scale s (column x at index
-    /// PAD + 1 + x, read at x0 − n … x0 + n + LANES), `dens[s]` its denominators and
-    /// `centre` the centre values (read at `x0..x0 + LANES`).
+    /// One row: `rows[s]` = the top and bottom padded integral rows of scale s (column x at
+    /// index PAD + 1 + x, read at x0 − n … x0 + n + LANES for every block x0), `dens[s]` its
+    /// denominators (read at `x0..x0 + LANES`), `centre` the row's gray values (read at
+    /// `x0..x0 + LANES`: the lanes past `out.len()` are padding and are discarded). Writes
+    /// `on | off << 16` as the bits of `out[x]` for every x and returns the row maxima of on
+    /// and off.
     ///
     /// # Safety
-    /// `dens` and `centre` are at least `x0 + LANES` long, the rows at least
-    /// `PAD + 1 + x0 + PAD + LANES`, and the CPU supports the kernel's instruction set.
-    unsafe fn block(
-        rows: &[[&[f32]; 2]; 6],
-        dens: &[&[f32]; 6],
-        centre: &[f32],
-        x0: usize,
-        on: &mut [i32; LANES],
-        off: &mut [i32; LANES],
-    );
+    /// With wl = `out.len()` rounded up to a multiple of LANES: `dens` and `centre` are at
+    /// least wl long, the rows at least `PAD + 1 + wl + PAD`, and the CPU supports the
+    /// kernel's instruction set.
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16);
 
     /// Inclusive prefix sums of `src` into `dst` (same length); returns the total
     /// ([`row_prefix`] unless a kernel has a faster one).
@@ -775,48 +757,51 @@ struct PortableKernel;
 
 impl BlockKernel for PortableKernel {
     #[inline(always)]
-    unsafe fn block(
-        rows: &[[&[f32]; 2]; 6],
-        dens: &[&[f32]; 6],
-        centre: &[f32],
-        x0: usize,
-        on: &mut [i32; LANES],
-        off: &mut [i32; LANES],
-    ) {
-        // SAFETY: the caller guarantees x0 + LANES ≤ every length.
-        let c = unsafe { lanes_unchecked(centre, x0) };
-        let mut acc_on = [0i32; LANES];
-        let mut acc_all = [0i32; LANES];
-        for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-            let [top, bottom] = rows[si];
-            let (lo, hi) = (PAD + 1 + x0 - n, PAD + 1 + x0 + n);
-            let (b_hi, t_lo, b_lo, t_hi, den) = unsafe {
-                (
-                    lanes_unchecked(bottom, hi),
-                    lanes_unchecked(top, lo),
-                    lanes_unchecked(bottom, lo),
-                    lanes_unchecked(top, hi),
-                    lanes_unchecked(dens[si], x0),
-                )
-            };
-            for i in 0..LANES {
-                let s = ((b_hi[i] + t_lo[i]) - b_lo[i]) - t_hi[i];
-                let d = c[i] - (s - c[i]) / den[i];
-                let t = if d.abs() < 2_147_483_648.0 {
-                    // SAFETY: |d| < 2^31 (so d is not NaN either): representable as i32.
-                    unsafe { d.to_int_unchecked::<i32>() }
-                } else {
-                    i32::MIN
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+        let w = out.len();
+        let (mut max_on, mut max_off) = (0i32, 0i32);
+        for x0 in (0..w).step_by(LANES) {
+            // SAFETY: the caller guarantees x0 + LANES ≤ wl ≤ every length.
+            let g = unsafe { lanes_unchecked(centre, x0) };
+            let c: [f32; LANES] = std::array::from_fn(|i| g[i] as f32);
+            let mut acc_on = [0i32; LANES];
+            let mut acc_all = [0i32; LANES];
+            for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
+                let [top, bottom] = rows[si];
+                let (lo, hi) = (PAD + 1 + x0 - n, PAD + 1 + x0 + n);
+                let (b_hi, t_lo, b_lo, t_hi, den) = unsafe {
+                    (
+                        lanes_unchecked(bottom, hi),
+                        lanes_unchecked(top, lo),
+                        lanes_unchecked(bottom, lo),
+                        lanes_unchecked(top, hi),
+                        lanes_unchecked(dens[si], x0),
+                    )
                 };
-                let a = t.unsigned_abs() as i32 & 0xFF;
-                acc_all[i] += a;
-                acc_on[i] += if t > 0 { a } else { 0 };
+                for i in 0..LANES {
+                    let s = ((b_hi[i] + t_lo[i]) - b_lo[i]) - t_hi[i];
+                    let d = c[i] - (s - c[i]) / den[i];
+                    let t = if d.abs() < 2_147_483_648.0 {
+                        // SAFETY: |d| < 2^31 (so d is not NaN either): representable as i32.
+                        unsafe { d.to_int_unchecked::<i32>() }
+                    } else {
+                        i32::MIN
+                    };
+                    let a = t.unsigned_abs() as i32 & 0xFF;
+                    acc_all[i] += a;
+                    acc_on[i] += if t > 0 { a } else { 0 };
+                }
+            }
+            let n = LANES.min(w - x0);
+            for i in 0..n {
+                let (on, off) = (acc_on[i], acc_all[i] - acc_on[i]);
+                max_on = max_on.max(on);
+                max_off = max_off.max(off);
+                out[x0 + i] = f32::from_bits((on | off << 16) as u32);
             }
         }
-        for i in 0..LANES {
-            on[i] = acc_on[i];
-            off[i] = acc_all[i] - acc_on[i];
-        }
+        // Sums of six u8 values: ≤ 1530.
+        (max_on as u16, max_off as u16)
     }
 }
 
@@ -828,46 +813,45 @@ struct Avx512Kernel;
 impl BlockKernel for Avx512Kernel {
     #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
-    unsafe fn block(
-        rows: &[[&[f32]; 2]; 6],
-        dens: &[&[f32]; 6],
-        centre: &[f32],
-        x0: usize,
-        on: &mut [i32; LANES],
-        off: &mut [i32; LANES],
-    ) {
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
         use std::arch::x86_64::*;
-        // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
-        macro_rules! ld {
-            ($s:expr) => {
-                unsafe { _mm512_loadu_ps($s.as_ptr().add(x0)) }
-            };
-        }
-        let c = ld!(centre);
+        let w = out.len();
         let zero = _mm512_setzero_si512();
         let low_byte = _mm512_set1_epi32(0xFF);
-        let (mut acc_on, mut acc_all) = (zero, zero);
-        // The two row pointers at column x0; the box edges are constant offsets ±n from them.
-        macro_rules! at {
-            ($row:expr, $off:expr) => {
-                unsafe { _mm512_loadu_ps($row.as_ptr().add(PAD + 1 + x0).offset($off)) }
-            };
+        let (mut max_on, mut max_off) = (zero, zero);
+        let mut x0 = 0;
+        while x0 < w {
+            // SAFETY (every load): the caller guarantees x0 + 16 ≤ wl ≤ every slice's length.
+            let c = _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(centre.as_ptr().add(x0).cast()) }));
+            let (mut acc_on, mut acc_all) = (zero, zero);
+            // The two row pointers at column x0; the box edges are constant offsets ±n from them.
+            macro_rules! at {
+                ($row:expr, $off:expr) => {
+                    unsafe { _mm512_loadu_ps($row.as_ptr().add(PAD + 1 + x0).offset($off)) }
+                };
+            }
+            for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
+                let [top, bottom] = rows[si];
+                let n = n as isize;
+                let s = _mm512_sub_ps(_mm512_sub_ps(_mm512_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
+                let mean = _mm512_div_ps(_mm512_sub_ps(s, c), unsafe { _mm512_loadu_ps(dens[si].as_ptr().add(x0)) });
+                let t = _mm512_cvttps_epi32(_mm512_sub_ps(c, mean));
+                let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
+                acc_all = _mm512_add_epi32(acc_all, a);
+                acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
+            }
+            let acc_off = _mm512_sub_epi32(acc_all, acc_on);
+            let packed = _mm512_or_si512(acc_on, _mm512_slli_epi32::<16>(acc_off));
+            // The last block may reach past W: its padding lanes are neither stored nor counted.
+            let valid: __mmask16 = if w - x0 >= 16 { !0 } else { (1u16 << (w - x0)) - 1 };
+            max_on = _mm512_mask_max_epi32(max_on, valid, max_on, acc_on);
+            max_off = _mm512_mask_max_epi32(max_off, valid, max_off, acc_off);
+            // SAFETY: the lanes stored are inside `out` (x0 + lane < w).
+            unsafe { _mm512_mask_storeu_epi32(out.as_mut_ptr().add(x0).cast(), valid, packed) };
+            x0 += 16;
         }
-        for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-            let [top, bottom] = rows[si];
-            let n = n as isize;
-            let s = _mm512_sub_ps(_mm512_sub_ps(_mm512_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
-            let mean = _mm512_div_ps(_mm512_sub_ps(s, c), ld!(dens[si]));
-            let t = _mm512_cvttps_epi32(_mm512_sub_ps(c, mean));
-            let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
-            acc_all = _mm512_add_epi32(acc_all, a);
-            acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
-        }
-        // SAFETY: `on` and `off` are 16 i32 each.
-        unsafe {
-            _mm512_storeu_si512(on.as_mut_ptr().cast(), acc_on);
-            _mm512_storeu_si512(off.as_mut_ptr().cast(), _mm512_sub_epi32(acc_all, acc_on));
-        }
+        // Sums of six u8 values: ≤ 1530.
+        (_mm512_reduce_max_epi32(max_on) as u16, _mm512_reduce_max_epi32(max_off) as u16)
     }
 
     /// [`row_prefix`] with AVX-512: 16 bytes per step, scanned in a register by four shifted adds
@@ -911,26 +895,17 @@ struct Avx2Kernel;
 impl BlockKernel for Avx2Kernel {
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn block(
-        rows: &[[&[f32]; 2]; 6],
-        dens: &[&[f32]; 6],
-        centre: &[f32],
-        x0: usize,
-        on: &mut [i32; LANES],
-        off: &mut [i32; LANES],
-    ) {
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
         use std::arch::x86_64::*;
-        for half in 0..2 {
-            let xo = x0 + 8 * half;
-            // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
-            macro_rules! ld {
-                ($s:expr) => {
-                    unsafe { _mm256_loadu_ps($s.as_ptr().add(xo)) }
-                };
-            }
-            let c = ld!(centre);
-            let zero = _mm256_setzero_si256();
-            let low_byte = _mm256_set1_epi32(0xFF);
+        let w = out.len();
+        let zero = _mm256_setzero_si256();
+        let low_byte = _mm256_set1_epi32(0xFF);
+        let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let (mut max_on, mut max_off) = (zero, zero);
+        let mut xo = 0;
+        while xo < w {
+            // SAFETY (every load): the caller guarantees xo + 8 ≤ wl ≤ every slice's length.
+            let c = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(unsafe { _mm_loadl_epi64(centre.as_ptr().add(xo).cast()) }));
             let (mut acc_on, mut acc_all) = (zero, zero);
             macro_rules! at {
                 ($row:expr, $off:expr) => {
@@ -941,18 +916,30 @@ impl BlockKernel for Avx2Kernel {
                 let [top, bottom] = rows[si];
                 let n = n as isize;
                 let s = _mm256_sub_ps(_mm256_sub_ps(_mm256_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
-                let mean = _mm256_div_ps(_mm256_sub_ps(s, c), ld!(dens[si]));
+                let mean = _mm256_div_ps(_mm256_sub_ps(s, c), unsafe { _mm256_loadu_ps(dens[si].as_ptr().add(xo)) });
                 let t = _mm256_cvttps_epi32(_mm256_sub_ps(c, mean));
                 let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
                 acc_all = _mm256_add_epi32(acc_all, a);
                 acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
             }
-            // SAFETY: `on` and `off` are 16 i32 each and 8·half + 8 ≤ 16.
-            unsafe {
-                _mm256_storeu_si256(on.as_mut_ptr().add(8 * half).cast(), acc_on);
-                _mm256_storeu_si256(off.as_mut_ptr().add(8 * half).cast(), _mm256_sub_epi32(acc_all, acc_on));
-            }
+            let acc_off = _mm256_sub_epi32(acc_all, acc_on);
+            let packed = _mm256_or_si256(acc_on, _mm256_slli_epi32::<16>(acc_off));
+            // Lanes past W (the last block's padding) are neither stored nor counted.
+            let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32((w - xo).min(8) as i32), lane);
+            max_on = _mm256_max_epi32(max_on, _mm256_and_si256(acc_on, valid));
+            max_off = _mm256_max_epi32(max_off, _mm256_and_si256(acc_off, valid));
+            // SAFETY: the lanes stored are inside `out` (xo + lane < w).
+            unsafe { _mm256_maskstore_epi32(out.as_mut_ptr().add(xo).cast(), valid, packed) };
+            xo += 8;
         }
+        let (mut l_on, mut l_off) = ([0i32; 8], [0i32; 8]);
+        // SAFETY: 8 i32 each.
+        unsafe {
+            _mm256_storeu_si256(l_on.as_mut_ptr().cast(), max_on);
+            _mm256_storeu_si256(l_off.as_mut_ptr().cast(), max_off);
+        }
+        // Sums of six u8 values: ≤ 1530.
+        (l_on.into_iter().fold(0, i32::max) as u16, l_off.into_iter().fold(0, i32::max) as u16)
     }
 }
 
@@ -986,24 +973,25 @@ impl FinalLuts {
         Self { max_on, max_off, mx, out }
     }
 
+    /// Replaces every packed `on | off << 16` (stage 3's output, as f32 bits) by its map value.
     #[inline(always)]
-    fn apply(&self, on: &[u16], off: &[u16], out: &mut [f32]) {
-        let n = out.len();
-        let (on, off) = (&on[..n], &off[..n]);
+    fn apply(&self, out: &mut [f32]) {
         if self.mx == 0 {
             out.fill(0.0);
             return;
         }
         let (k_on, k_off) = (channel_scale(self.max_on), channel_scale(self.max_off));
+        let sum = |v: f32| {
+            let p = v.to_bits();
+            scaled(k_on, (p & 0xFFFF) as u16) + scaled(k_off, (p >> 16) as u16)
+        };
         if self.mx == 255 {
-            for i in 0..n {
-                let s = scaled(k_on, on[i]) + scaled(k_off, off[i]);
-                out[i] = to_output((s & 0xFF) as u8);
+            for v in out.iter_mut() {
+                *v = to_output((sum(*v) & 0xFF) as u8);
             }
         } else {
-            for i in 0..n {
-                let s = scaled(k_on, on[i]) + scaled(k_off, off[i]);
-                out[i] = self.out[(s & 511) as usize];
+            for v in out.iter_mut() {
+                *v = self.out[(sum(*v) & 511) as usize];
             }
         }
     }
@@ -1098,15 +1086,14 @@ mod dispatch {
                     w: usize,
                     y0: usize,
                     y1: usize,
-                    on: &mut [u16],
-                    off: &mut [u16],
+                    out: &mut [f32],
                 ) -> (u16, u16) {
-                    scales_band_generic::<$kernel>(gray, integral, h, w, y0, y1, on, off)
+                    scales_band_generic::<$kernel>(gray, integral, h, w, y0, y1, out)
                 }
 
                 #[target_feature(enable = $features)]
-                pub(in super::super) fn finalize(luts: &FinalLuts, on: &[u16], off: &[u16], out: &mut [f32]) {
-                    luts.apply(on, off, out)
+                pub(in super::super) fn finalize(luts: &FinalLuts, out: &mut [f32]) {
+                    luts.apply(out)
                 }
             }
         };
@@ -1144,14 +1131,14 @@ mod dispatch {
         }
     }
 
-    pub(super) fn finalize(isa: Isa, luts: &FinalLuts, on: &[u16], off: &[u16], out: &mut [f32]) {
+    pub(super) fn finalize(isa: Isa, luts: &FinalLuts, out: &mut [f32]) {
         match isa {
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { avx512::finalize(luts, on, off, out) },
+            Isa::Avx512 => unsafe { avx512::finalize(luts, out) },
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { avx2::finalize(luts, on, off, out) },
-            _ => luts.apply(on, off, out),
+            Isa::Avx2 => unsafe { avx2::finalize(luts, out) },
+            _ => luts.apply(out),
         }
     }
 
@@ -1164,16 +1151,15 @@ mod dispatch {
         w: usize,
         y0: usize,
         y1: usize,
-        on: &mut [u16],
-        off: &mut [u16],
+        out: &mut [f32],
     ) -> (u16, u16) {
         match isa {
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { avx512::scales_band(gray, integral, h, w, y0, y1, on, off) },
+            Isa::Avx512 => unsafe { avx512::scales_band(gray, integral, h, w, y0, y1, out) },
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { avx2::scales_band(gray, integral, h, w, y0, y1, on, off) },
-            _ => scales_band_generic::<PortableKernel>(gray, integral, h, w, y0, y1, on, off),
+            Isa::Avx2 => unsafe { avx2::scales_band(gray, integral, h, w, y0, y1, out) },
+            _ => scales_band_generic::<PortableKernel>(gray, integral, h, w, y0, y1, out),
         }
     }
 }
