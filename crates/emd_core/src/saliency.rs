@@ -805,12 +805,18 @@ impl BlockKernel for PortableKernel {
     }
 }
 
-/// AVX-512: one 16-lane register per block.
+/// AVX-512: 32 pixels per step (two 16-lane registers of f32), the integer tail in 16-bit lanes.
 #[cfg(target_arch = "x86_64")]
 struct Avx512Kernel;
 
 #[cfg(target_arch = "x86_64")]
 impl BlockKernel for Avx512Kernel {
+    /// The loop is bound by the vector ports (0 and 5), not by the divider (replacing the six
+    /// divisions by an exact FMA-based quotient was measured slower), so it saves uops: with
+    /// |t| ≤ 255 (always, unless the f32 integral is off by more than a box area) on and off
+    /// are (Σ|t| ± Σt)/2, no masking, and two blocks share one 32 × i16 register for that tail
+    /// (`vpackssdw`). A step where some |t| > 255 (or saturated) is redone by the exact 16-lane
+    /// code, which wraps |t| mod 256 as OpenCV does.
     #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
     unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
@@ -818,38 +824,99 @@ impl BlockKernel for Avx512Kernel {
         let w = out.len();
         let zero = _mm512_setzero_si512();
         let low_byte = _mm512_set1_epi32(0xFF);
+        let high_bits = _mm512_set1_epi16(0xFF00u16 as i16);
+        // Row maxima: of the 16-lane steps (i32 lanes) and of the 32-lane steps (i16 lanes).
         let (mut max_on, mut max_off) = (zero, zero);
-        let mut x0 = 0;
-        while x0 < w {
-            // SAFETY (every load): the caller guarantees x0 + 16 ≤ wl ≤ every slice's length.
-            let c = _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(centre.as_ptr().add(x0).cast()) }));
-            let (mut acc_on, mut acc_all) = (zero, zero);
-            // The two row pointers at column x0; the box edges are constant offsets ±n from them.
-            macro_rules! at {
-                ($row:expr, $off:expr) => {
-                    unsafe { _mm512_loadu_ps($row.as_ptr().add(PAD + 1 + x0).offset($off)) }
+        let (mut max_on16, mut max_off16) = (zero, zero);
+        // The centre values at x as f32. SAFETY (every load in this function): the caller
+        // guarantees x + 16 ≤ wl ≤ every slice's length for every step start x below.
+        macro_rules! centre {
+            ($x:expr) => {
+                _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(centre.as_ptr().add($x).cast()) }))
+            };
+        }
+        // t = trunc(c − (S − c)/den) of scale `si` at columns x..x+16; the box edges are constant
+        // offsets ±n from the two row pointers.
+        macro_rules! response {
+            ($si:expr, $x:expr, $c:expr) => {{
+                let [top, bottom] = rows[$si];
+                let n = SURROUND_HALF_SIZES[$si] as isize;
+                let (top, bottom) = unsafe { (top.as_ptr().add(PAD + 1 + $x), bottom.as_ptr().add(PAD + 1 + $x)) };
+                let s = unsafe {
+                    _mm512_sub_ps(
+                        _mm512_sub_ps(
+                            _mm512_add_ps(_mm512_loadu_ps(bottom.offset(n)), _mm512_loadu_ps(top.offset(-n))),
+                            _mm512_loadu_ps(bottom.offset(-n)),
+                        ),
+                        _mm512_loadu_ps(top.offset(n)),
+                    )
                 };
+                let mean = _mm512_div_ps(_mm512_sub_ps(s, $c), unsafe { _mm512_loadu_ps(dens[$si].as_ptr().add($x)) });
+                _mm512_cvttps_epi32(_mm512_sub_ps($c, mean))
+            }};
+        }
+        // The exact 16-lane step at x (any t), lanes past W neither stored nor counted.
+        macro_rules! step16 {
+            ($x:expr) => {{
+                let x: usize = $x;
+                let c = centre!(x);
+                let (mut acc_on, mut acc_all) = (zero, zero);
+                for si in 0..6 {
+                    let t = response!(si, x, c);
+                    let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
+                    acc_all = _mm512_add_epi32(acc_all, a);
+                    acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
+                }
+                let acc_off = _mm512_sub_epi32(acc_all, acc_on);
+                let packed = _mm512_or_si512(acc_on, _mm512_slli_epi32::<16>(acc_off));
+                let valid: __mmask16 = if w - x >= 16 { !0 } else { (1u16 << (w - x)) - 1 };
+                max_on = _mm512_mask_max_epi32(max_on, valid, max_on, acc_on);
+                max_off = _mm512_mask_max_epi32(max_off, valid, max_off, acc_off);
+                // SAFETY: the lanes stored are inside `out` (x + lane < w).
+                unsafe { _mm512_mask_storeu_epi32(out.as_mut_ptr().add(x).cast(), valid, packed) };
+            }};
+        }
+        let mut x0 = 0;
+        while x0 + 32 <= w {
+            let (c0, c1) = (centre!(x0), centre!(x0 + 16));
+            let (mut sum_abs, mut sum_t, mut seen) = (zero, zero, zero);
+            for si in 0..6 {
+                // Saturating, interleaved per 128-bit lane: [x0+0..4, x0+16..20, x0+4..8, …].
+                let t = _mm512_packs_epi32(response!(si, x0, c0), response!(si, x0 + 16, c1));
+                let a = _mm512_abs_epi16(t);
+                sum_abs = _mm512_add_epi16(sum_abs, a);
+                sum_t = _mm512_add_epi16(sum_t, t);
+                seen = _mm512_or_si512(seen, a);
             }
-            for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-                let [top, bottom] = rows[si];
-                let n = n as isize;
-                let s = _mm512_sub_ps(_mm512_sub_ps(_mm512_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
-                let mean = _mm512_div_ps(_mm512_sub_ps(s, c), unsafe { _mm512_loadu_ps(dens[si].as_ptr().add(x0)) });
-                let t = _mm512_cvttps_epi32(_mm512_sub_ps(c, mean));
-                let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
-                acc_all = _mm512_add_epi32(acc_all, a);
-                acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
+            if _mm512_test_epi16_mask(seen, high_bits) != 0 {
+                step16!(x0);
+                step16!(x0 + 16);
+            } else {
+                // Σ|t| and Σt have the same parity; both sums ≤ 1530.
+                let on = _mm512_srli_epi16::<1>(_mm512_add_epi16(sum_abs, sum_t));
+                let off = _mm512_srli_epi16::<1>(_mm512_sub_epi16(sum_abs, sum_t));
+                max_on16 = _mm512_max_epi16(max_on16, on);
+                max_off16 = _mm512_max_epi16(max_off16, off);
+                // Interleaving on and off undoes the pack's lane order: the low halves are the
+                // pixels x0..x0+16 as `on | off << 16`, the high halves x0+16..x0+32.
+                // SAFETY: x0 + 32 ≤ w = out.len().
+                unsafe {
+                    _mm512_storeu_si512(out.as_mut_ptr().add(x0).cast(), _mm512_unpacklo_epi16(on, off));
+                    _mm512_storeu_si512(out.as_mut_ptr().add(x0 + 16).cast(), _mm512_unpackhi_epi16(on, off));
+                }
             }
-            let acc_off = _mm512_sub_epi32(acc_all, acc_on);
-            let packed = _mm512_or_si512(acc_on, _mm512_slli_epi32::<16>(acc_off));
-            // The last block may reach past W: its padding lanes are neither stored nor counted.
-            let valid: __mmask16 = if w - x0 >= 16 { !0 } else { (1u16 << (w - x0)) - 1 };
-            max_on = _mm512_mask_max_epi32(max_on, valid, max_on, acc_on);
-            max_off = _mm512_mask_max_epi32(max_off, valid, max_off, acc_off);
-            // SAFETY: the lanes stored are inside `out` (x0 + lane < w).
-            unsafe { _mm512_mask_storeu_epi32(out.as_mut_ptr().add(x0).cast(), valid, packed) };
+            x0 += 32;
+        }
+        while x0 < w {
+            step16!(x0);
             x0 += 16;
         }
+        // Fold the i16 maxima (non-negative) into the i32 ones.
+        let widen = |v: __m512i| (v, _mm512_srli_epi32::<16>(v));
+        let (lo, hi) = widen(max_on16);
+        max_on = _mm512_max_epi32(max_on, _mm512_max_epi32(_mm512_and_si512(lo, _mm512_set1_epi32(0xFFFF)), hi));
+        let (lo, hi) = widen(max_off16);
+        max_off = _mm512_max_epi32(max_off, _mm512_max_epi32(_mm512_and_si512(lo, _mm512_set1_epi32(0xFFFF)), hi));
         // Sums of six u8 values: ≤ 1530.
         (_mm512_reduce_max_epi32(max_on) as u16, _mm512_reduce_max_epi32(max_off) as u16)
     }
