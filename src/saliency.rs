@@ -4,7 +4,7 @@
 //! place when its memory layout allows (C-contiguous or a crop of one), the GIL is released
 //! around the kernel, and errors become `TypeError`/`ValueError` naming the argument.
 
-use emd_core::saliency::ImageView;
+use emd_core::saliency::{saliency_vsf_into, ImageView, VsfOptions};
 use numpy::ndarray::Array2;
 use numpy::{
     IntoPyArray, PyArray2, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray,
@@ -161,12 +161,20 @@ fn saliency_vsf<'py>(
         }
     };
     let img = ImageView::new(data, h, w, channels, row_stride).map_err(to_py)?;
-    let map = py
-        .detach(|| no_panic("saliency_vsf", || emd_core::saliency::saliency_vsf(&img, threads)))?
-        .map_err(to_py)?;
-    let out = Array2::from_shape_vec((h, w), map)
-        .map_err(|e| PyRuntimeError::new_err(format!("internal error in saliency_vsf: {e}")))?;
-    Ok(out.into_pyarray(py))
+    // The kernel writes straight into the numpy array: no zero-filled buffer first (a 640×480
+    // map is 1.2 MB, whose zeroing costs ~20 µs) and no copy afterwards.
+    // SAFETY: a new C-contiguous H×W array; its elements are uninitialised until the kernel
+    // has written all of them (stage 3 writes every pixel before stage 4 reads it), and it is
+    // returned to Python only if the kernel succeeded.
+    let out = unsafe { PyArray2::<f32>::new(py, [h, w], false) };
+    {
+        // SAFETY: the array was created above and no other reference to its data exists.
+        let buf: &mut [f32] = unsafe { out.as_slice_mut() }
+            .map_err(|e| PyRuntimeError::new_err(format!("internal error in saliency_vsf: {e}")))?;
+        let opts = VsfOptions { threads, ..VsfOptions::default() };
+        py.detach(|| no_panic("saliency_vsf", || saliency_vsf_into(&img, opts, buf)))?.map_err(to_py)?;
+    }
+    Ok(out)
 }
 
 /// Hypothetic gaze points drawn from a saliency map.

@@ -538,7 +538,8 @@ fn smooth_band_generic<K: BlockKernel>(
                 for (gi, &rr) in rows.iter().enumerate() {
                     let (gs, gstale) = ring0.claim(rr);
                     if gstale {
-                        bgr_row_to_gray(image.row(rr), ring0.row_mut(gs));
+                        // SAFETY: K's instruction set was checked by the dispatch.
+                        unsafe { K::gray(image.row(rr), ring0.row_mut(gs)) };
                     }
                     g[gi] = gs;
                 }
@@ -750,6 +751,16 @@ trait BlockKernel {
     unsafe fn prefix(src: &[u8], dst: &mut [u32]) -> u32 {
         row_prefix(src, dst)
     }
+
+    /// One BGR row (`src`, 3 bytes a pixel) to gray (`dst`), [`bgr_row_to_gray`] unless a
+    /// kernel has a faster one.
+    ///
+    /// # Safety
+    /// The CPU supports the kernel's instruction set.
+    #[inline(always)]
+    unsafe fn gray(src: &[u8], dst: &mut [u8]) {
+        bgr_row_to_gray(src, dst)
+    }
 }
 
 /// Plain Rust, vectorised by LLVM for the baseline target.
@@ -951,6 +962,42 @@ impl BlockKernel for Avx512Kernel {
             dst[i] = total;
         }
         total
+    }
+
+    /// [`bgr_row_to_gray`] with AVX-512, 16 pixels (48 bytes) a step: a masked load, a dword
+    /// permute that gives each 128-bit lane 4 pixels plus a dword of ones, two byte shuffles
+    /// into the word pairs (B, G) and (R, 1), and two `vpmaddwd` with (3735, 19235) and
+    /// (9798, 2^14), whose sum is OpenCV's `3735·B + 19235·G + 9798·R + 2^14`.
+    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+    #[inline]
+    unsafe fn gray(src: &[u8], dst: &mut [u8]) {
+        use std::arch::x86_64::*;
+        let n = dst.len().min(src.len() / 3);
+        // Lane j: dwords 3j, 3j+1, 3j+2 of the load (pixels 4j..4j+4), then dword 16 (ones).
+        let idx = _mm512_setr_epi32(0, 1, 2, 16, 3, 4, 5, 16, 6, 7, 8, 16, 9, 10, 11, 16);
+        let ones = _mm512_set1_epi8(1);
+        // Per lane, pixel k at bytes 3k..3k+3; 0x80 gives a zero byte, 12 a byte of the ones.
+        let (z, o) = (-128i8, 12i8);
+        #[rustfmt::skip]
+        let bg_ctl = _mm512_broadcast_i32x4(_mm_setr_epi8(0, z, 1, z, 3, z, 4, z, 6, z, 7, z, 9, z, 10, z));
+        #[rustfmt::skip]
+        let r1_ctl = _mm512_broadcast_i32x4(_mm_setr_epi8(2, z, o, z, 5, z, o, z, 8, z, o, z, 11, z, o, z));
+        let bg_w = _mm512_set1_epi32(3735 | 19235 << 16);
+        let r1_w = _mm512_set1_epi32(9798 | 1 << 30);
+        let mut x = 0;
+        while x + 16 <= n {
+            // SAFETY: the 48 bytes of pixels x..x+16 are inside `src` (3·(x + 16) ≤ src.len());
+            // the other 16 bytes are masked off (not read).
+            let v = unsafe { _mm512_maskz_loadu_epi8(0x0000_FFFF_FFFF_FFFF, src.as_ptr().add(3 * x).cast()) };
+            let v = _mm512_permutex2var_epi32(v, idx, ones);
+            let bg = _mm512_madd_epi16(_mm512_shuffle_epi8(v, bg_ctl), bg_w);
+            let r1 = _mm512_madd_epi16(_mm512_shuffle_epi8(v, r1_ctl), r1_w);
+            let g = _mm512_srli_epi32::<15>(_mm512_add_epi32(bg, r1));
+            // SAFETY: x + 16 ≤ n ≤ dst.len().
+            unsafe { _mm_storeu_si128(dst.as_mut_ptr().add(x).cast(), _mm512_cvtepi32_epi8(g)) };
+            x += 16;
+        }
+        bgr_row_to_gray(&src[3 * x..3 * n], &mut dst[x..n]);
     }
 }
 
