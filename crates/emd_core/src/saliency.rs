@@ -549,29 +549,20 @@ fn smooth_band_generic<K: BlockKernel>(
         }
         let dst = &mut gray_out[k * w..(k + 1) * w];
         blur_row(ring1.row(slots[0]), ring1.row(slots[1]), ring1.row(slots[2]), &mut tmp, dst);
-        // Integer row prefix, exact in f32 (≤ 255·W < 2^24 for any W < 65 794).
-        // SAFETY: K's instruction set was checked by the dispatch that instantiated this.
-        let total = unsafe { K::prefix(dst, &mut prefix) } as f32;
-        if fused {
+        // Integer row prefix, exact in f32 (≤ 255·W < 2^24 for any W < 65 794); fused: plus
+        // the integral row above, I[y+1] = I[y] + prefix, one f32 rounding.
+        let (prev, row): (Option<&[f32]>, &mut [f32]) = if fused {
             let (done, rest) = integral_rows.split_at_mut((k + 1) * stride);
-            let prev = &done[k * stride..];
-            let row = &mut rest[..stride];
-            // Left padding and column 0 stay 0; then I[y+1] = I[y] + prefix, one f32 rounding.
-            row[..PAD + 1].fill(0.0);
-            let (pv, rv) = (&prev[PAD + 1..PAD + 1 + w], &mut row[PAD + 1..PAD + 1 + w]);
-            for x in 0..w {
-                rv[x] = pv[x] + prefix[x] as f32;
-            }
-            let last = row[PAD + w];
-            row[PAD + 1 + w..].fill(last);
+            (Some(&done[k * stride + PAD + 1..k * stride + PAD + 1 + w]), &mut rest[..stride])
         } else {
-            let row = &mut integral_rows[k * stride..(k + 1) * stride];
-            row[..PAD + 1].fill(0.0);
-            for (o, &p) in row[PAD + 1..PAD + 1 + w].iter_mut().zip(prefix.iter()) {
-                *o = p as f32;
-            }
-            row[PAD + 1 + w..].fill(total);
-        }
+            (None, &mut integral_rows[k * stride..(k + 1) * stride])
+        };
+        // Left padding and column 0 are 0.
+        row[..PAD + 1].fill(0.0);
+        // SAFETY: K's instruction set was checked by the dispatch that instantiated this.
+        unsafe { K::prefix_row(dst, prev, &mut prefix, &mut row[PAD + 1..PAD + 1 + w]) };
+        let last = row[PAD + w];
+        row[PAD + 1 + w..].fill(last);
     }
 }
 
@@ -742,14 +733,28 @@ trait BlockKernel {
     /// kernel's instruction set.
     unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16);
 
-    /// Inclusive prefix sums of `src` into `dst` (same length); returns the total
-    /// ([`row_prefix`] unless a kernel has a faster one).
+    /// One integral row: `dst[x] = prev[x] + f32(src[0] + … + src[x])` (the prefix is exact),
+    /// or the prefix alone without `prev`. All slices are `dst.len()` long; `scratch` is for
+    /// kernels that need it ([`row_prefix`] unless a kernel has a faster way).
     ///
     /// # Safety
     /// The CPU supports the kernel's instruction set.
     #[inline(always)]
-    unsafe fn prefix(src: &[u8], dst: &mut [u32]) -> u32 {
-        row_prefix(src, dst)
+    unsafe fn prefix_row(src: &[u8], prev: Option<&[f32]>, scratch: &mut [u32], dst: &mut [f32]) {
+        let n = dst.len();
+        row_prefix(&src[..n], &mut scratch[..n]);
+        match prev {
+            Some(prev) => {
+                for ((d, &p), &s) in dst.iter_mut().zip(&prev[..n]).zip(&scratch[..n]) {
+                    *d = p + s as f32;
+                }
+            }
+            None => {
+                for (d, &s) in dst.iter_mut().zip(&scratch[..n]) {
+                    *d = s as f32;
+                }
+            }
+        }
     }
 
     /// One BGR row (`src`, 3 bytes a pixel) to gray (`dst`), [`bgr_row_to_gray`] unless a
@@ -932,36 +937,43 @@ impl BlockKernel for Avx512Kernel {
         (_mm512_reduce_max_epi32(max_on) as u16, _mm512_reduce_max_epi32(max_off) as u16)
     }
 
-    /// [`row_prefix`] with AVX-512: 16 bytes per step, scanned in a register by four shifted adds
-    /// (`valignd`), the running total carried as a broadcast vector, so the only dependency from
-    /// block to block is one add and one permute.
+    /// [`BlockKernel::prefix_row`] with AVX-512: 16 bytes per step, scanned in a register by
+    /// four shifted adds (`valignd`), the running total carried as a broadcast vector that is
+    /// advanced by the block's own total (so the only dependency from block to block is one
+    /// add), converted and added to the row above in the same pass.
     #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
-    unsafe fn prefix(src: &[u8], dst: &mut [u32]) -> u32 {
+    unsafe fn prefix_row(src: &[u8], prev: Option<&[f32]>, _scratch: &mut [u32], dst: &mut [f32]) {
         use std::arch::x86_64::*;
-        let n = src.len().min(dst.len());
+        let n = dst.len();
+        let (src, prev) = (&src[..n], prev.map(|p| &p[..n]));
         let zero = _mm512_setzero_si512();
         let last = _mm512_set1_epi32(15);
         let mut carry = zero;
-        let blocks = n / 16;
-        for b in 0..blocks {
-            // SAFETY: 16·b + 16 ≤ n ≤ both lengths.
-            let bytes = unsafe { _mm_loadu_si128(src.as_ptr().add(16 * b).cast()) };
-            let mut v = _mm512_cvtepu8_epi32(bytes);
+        let mut x = 0;
+        while x + 16 <= n {
+            // SAFETY (loads and the store): x + 16 ≤ n = every slice's length.
+            let mut v = _mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(src.as_ptr().add(x).cast()) });
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<15>(v, zero));
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<14>(v, zero));
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<12>(v, zero));
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<8>(v, zero));
-            v = _mm512_add_epi32(v, carry);
-            unsafe { _mm512_storeu_si512(dst.as_mut_ptr().add(16 * b).cast(), v) };
-            carry = _mm512_permutexvar_epi32(last, v);
+            let mut f = _mm512_cvtepi32_ps(_mm512_add_epi32(v, carry));
+            carry = _mm512_add_epi32(carry, _mm512_permutexvar_epi32(last, v));
+            if let Some(prev) = prev {
+                f = _mm512_add_ps(unsafe { _mm512_loadu_ps(prev.as_ptr().add(x)) }, f);
+            }
+            unsafe { _mm512_storeu_ps(dst.as_mut_ptr().add(x), f) };
+            x += 16;
         }
         let mut total = _mm_cvtsi128_si32(_mm512_castsi512_si128(carry)) as u32;
-        for i in blocks * 16..n {
+        for i in x..n {
             total += src[i] as u32;
-            dst[i] = total;
+            dst[i] = match prev {
+                Some(prev) => prev[i] + total as f32,
+                None => total as f32,
+            };
         }
-        total
     }
 
     /// [`bgr_row_to_gray`] with AVX-512, 16 pixels (48 bytes) a step: a masked load, a dword
