@@ -55,8 +55,10 @@ use crate::error::{CoreError, Result};
 pub const SURROUND_HALF_SIZES: [usize; 6] = [12, 24, 48, 28, 56, 112];
 
 /// Integral rows are padded by this many columns on the left (zeros) and right (the row total),
-/// which turns the border clamp of every box into plain contiguous reads.
-const PAD: usize = 112;
+/// which turns the border clamp of every box into plain contiguous reads. At least the largest
+/// surround half-size, 112; 127 puts column x at index 128 + x, so with 64-byte aligned rows the
+/// corner loads of the scales n ≡ 0 (mod 16) do not straddle cache lines.
+const PAD: usize = 127;
 
 /// The smallest share of the image worth a thread of its own (see [`VsfOptions::threads`]).
 pub const MIN_PIXELS_PER_THREAD: usize = 65_536;
@@ -256,7 +258,7 @@ impl VsfWorkspace {
             &mut v[..n]
         }
         let stride = integral_stride(w);
-        let integral = sized(&mut self.integral, (h + 1) * stride);
+        let integral = aligned_f32(&mut self.integral, (h + 1) * stride);
         integral[..stride].fill(0.0);
         (sized(&mut self.gray, h * w + LANES), integral)
     }
@@ -659,7 +661,12 @@ fn scales_band_generic<K: BlockKernel>(
         }
     });
     // Denominators `width·height − 1` per scale: exact small integers in f32.
-    let mut dens: [Vec<f32>; 6] = std::array::from_fn(|_| vec![1.0f32; wl]);
+    let mut den_store: [Vec<f32>; 6] = std::array::from_fn(|_| Vec::new());
+    let dens: [&mut [f32]; 6] = den_store.each_mut().map(|v| {
+        let d = aligned_f32(v, wl);
+        d.fill(1.0);
+        d
+    });
     let mut den_h = [f32::NAN; 6];
     let (mut max_on, mut max_off) = (0u16, 0u16);
     for (k, y) in (y0..y1).enumerate() {
@@ -676,7 +683,11 @@ fn scales_band_generic<K: BlockKernel>(
                 let (d, wd) = (&mut dens[si][..], &widths[si][..]);
                 let (d_left, d_rest) = d.split_at_mut(a);
                 let (d_mid, d_right) = d_rest.split_at_mut(b - a);
-                for (d, &wd) in d_left.iter_mut().zip(&wd[..a]).chain(d_right.iter_mut().zip(&wd[b..])) {
+                // (Two loops: a chained iterator would not vectorise.)
+                for (d, &wd) in d_left.iter_mut().zip(&wd[..a]) {
+                    *d = wd * height - 1.0;
+                }
+                for (d, &wd) in d_right.iter_mut().zip(&wd[b..]) {
                     *d = wd * height - 1.0;
                 }
                 d_mid.fill((2 * n) as f32 * height - 1.0);
@@ -1070,10 +1081,20 @@ impl BlockKernel for Avx2Kernel {
 }
 
 /// Row length of the padded integral image: PAD zeros, W+1 values, PAD + LANES copies of the
-/// row total (the extra LANES cover the last, partly outside, block of stage 3).
+/// row total (the extra LANES cover the last, partly outside, block of stage 3), and more
+/// copies up to a multiple of 16 floats, so that every row starts on a 64-byte boundary.
 #[inline(always)]
 fn integral_stride(w: usize) -> usize {
-    PAD + (w + 1) + PAD + LANES
+    (PAD + (w + 1) + PAD + LANES).div_ceil(16) * 16
+}
+
+/// `n` elements of `v` starting at a 64-byte boundary (grows `v` by up to 15 spare elements).
+fn aligned_f32(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if v.len() < n + 15 {
+        v.resize(n + 15, 0.0);
+    }
+    let skip = v.as_ptr().align_offset(64).min(15);
+    &mut v[skip..skip + n]
 }
 
 /// The normalisation of steps 5–7.
