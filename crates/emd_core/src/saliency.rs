@@ -187,6 +187,7 @@ impl Isa {
                     && std::arch::is_x86_feature_detected!("avx512bw")
                     && std::arch::is_x86_feature_detected!("avx512vl")
                     && std::arch::is_x86_feature_detected!("avx512dq")
+                    && std::arch::is_x86_feature_detected!("fma")
             }
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
@@ -667,6 +668,13 @@ fn scales_band_generic<K: BlockKernel>(
         d.fill(1.0);
         d
     });
+    // Their f32 reciprocals, for the kernels that divide by FMA (see `exact_quotient_f32`).
+    let mut recip_store: [Vec<f32>; 6] = std::array::from_fn(|_| Vec::new());
+    let recips: [&mut [f32]; 6] = recip_store.each_mut().map(|v| {
+        let d = aligned_f32(v, wl);
+        d.fill(1.0);
+        d
+    });
     let mut den_h = [f32::NAN; 6];
     let (mut max_on, mut max_off) = (0u16, 0u16);
     for (k, y) in (y0..y1).enumerate() {
@@ -691,17 +699,30 @@ fn scales_band_generic<K: BlockKernel>(
                     *d = wd * height - 1.0;
                 }
                 d_mid.fill((2 * n) as f32 * height - 1.0);
+                if K::RECIPROCALS {
+                    let (r, d) = (&mut recips[si][..], &dens[si][..]);
+                    let (r_left, r_rest) = r.split_at_mut(a);
+                    let (r_mid, r_right) = r_rest.split_at_mut(b - a);
+                    for (r, &d) in r_left.iter_mut().zip(&d[..a]) {
+                        *r = 1.0 / d;
+                    }
+                    for (r, &d) in r_right.iter_mut().zip(&d[b..]) {
+                        *r = 1.0 / d;
+                    }
+                    r_mid.fill(1.0 / ((2 * n) as f32 * height - 1.0));
+                }
             }
             // Whole padded rows (stride = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD).
             rows[si] = [&integral[r1 * stride..(r1 + 1) * stride], &integral[r2 * stride..(r2 + 1) * stride]];
         }
         let dens_rows: [&[f32]; 6] = std::array::from_fn(|si| &dens[si][..wl]);
+        let recip_rows: [&[f32]; 6] = std::array::from_fn(|si| &recips[si][..wl]);
         let centre = &gray[y * w..];
         assert!(centre.len() >= wl, "gray buffer padded for the last block");
-        // SAFETY: `dens_rows` are exactly `wl` long, `centre` at least `wl` (checked); the rows
+        // SAFETY: `dens_rows` and `recip_rows` are exactly `wl` long, `centre` at least `wl` (checked); the rows
         // are `stride` = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD long; K's instruction
         // set was checked by the dispatch that instantiated this function for it.
-        let (a, b) = unsafe { K::row(&rows, &dens_rows, centre, &mut out[k * w..(k + 1) * w]) };
+        let (a, b) = unsafe { K::row(&rows, &dens_rows, &recip_rows, centre, &mut out[k * w..(k + 1) * w]) };
         max_on = max_on.max(a);
         max_off = max_off.max(b);
     }
@@ -710,6 +731,33 @@ fn scales_band_generic<K: BlockKernel>(
 
 /// Pixels per block of stage 3 (one AVX-512 register of f32, two AVX2 ones).
 const LANES: usize = 16;
+
+/// `a / b` rounded to f32, without a division: `q0 = a·y`, `q = fma(fma(−q0, b, a), y, q0)`
+/// with `y = 1.0 / b` (f32, precomputed). The vector kernels compute exactly this.
+///
+/// It equals the division for every finite f32 `a` (no overflow) and every integer `b` in
+/// [1, 2²¹] (stage 4's denominators are below 225² = 50 625). Let Q = a/b ≠ 0 lie in
+/// [2^e, 2^(e+1)) and u = ulp(Q) = 2^(e−23):
+/// 1. y is 1/b correctly rounded, so |b·y − 1| ≤ 2⁻²⁴, |a·y − Q| < u and |q0 − Q| < 2u.
+/// 2. r = a − q0·b is a multiple of u/2 (|a| ≥ |Q| makes a a multiple of u; q0 ≥ 2^(e−1) makes
+///    q0·b one of u/2) and |r| = b·|Q − q0| < 2b·u: fewer than 4b ≤ 2²³ steps, so r is exact
+///    and the inner FMA returns it unrounded.
+/// 3. The outer FMA rounds q0 + r·y = Q + (Q − q0)(b·y − 1) once, i.e. Q off by less than
+///    2u·2⁻²⁴ = u·2⁻²³.
+/// 4. A rounding boundary M next to Q (a midpoint, odd·2^(e−24), or odd·2^(e−25) just below
+///    2^e) is never Q itself (a = b·M would need an odd part of 25 bits or more) and a − b·M is
+///    a nonzero multiple of 2^(e−25), so |Q − M| ≥ 2^(e−25)/b = u/(4b) ≥ u·2⁻²³.
+///
+/// So no boundary separates Q from the value the outer FMA rounds: it returns f32(a/b).
+/// a = +0 gives +0; a = −0 gives +0 too, not −0, which cannot matter here: stage 4's numerator
+/// S − c is never −0 (x − x is +0), and c − (±0) is the same. (Checked on every b < 225² by
+/// `exact_quotient_equals_division`.)
+#[cfg_attr(not(test), allow(dead_code))]
+#[inline(always)]
+fn exact_quotient_f32(a: f32, b: f32, y: f32) -> f32 {
+    let q0 = a * y;
+    (-q0).mul_add(b, a).mul_add(y, q0)
+}
 
 /// `&s[x0..x0 + LANES]` as an array, without the bounds check.
 ///
@@ -731,18 +779,22 @@ unsafe fn lanes_unchecked<T>(s: &[T], x0: usize) -> &[T; LANES] {
 /// |c − m| < 2²⁶), then `a = |t| mod 256` (OpenCV's u8 truncation) is added to on if t > 0,
 /// to off if t < 0. The kernels keep on + off and on, and subtract once per block.
 trait BlockKernel {
+    /// Whether [`BlockKernel::row`] reads `recips` (which stage 3 fills only then).
+    const RECIPROCALS: bool = false;
+
     /// One row: `rows[s]` = the top and bottom padded integral rows of scale s (column x at
     /// index PAD + 1 + x, read at x0 − n … x0 + n + LANES for every block x0), `dens[s]` its
-    /// denominators (read at `x0..x0 + LANES`), `centre` the row's gray values (read at
+    /// denominators and `recips[s]` their f32 reciprocals (both read at `x0..x0 + LANES`;
+    /// `recips` only if [`BlockKernel::RECIPROCALS`]), `centre` the row's gray values (read at
     /// `x0..x0 + LANES`: the lanes past `out.len()` are padding and are discarded). Writes
     /// `on | off << 16` as the bits of `out[x]` for every x and returns the row maxima of on
     /// and off.
     ///
     /// # Safety
-    /// With wl = `out.len()` rounded up to a multiple of LANES: `dens` and `centre` are at
-    /// least wl long, the rows at least `PAD + 1 + wl + PAD`, and the CPU supports the
+    /// With wl = `out.len()` rounded up to a multiple of LANES: `dens`, `recips` and `centre`
+    /// are at least wl long, the rows at least `PAD + 1 + wl + PAD`, and the CPU supports the
     /// kernel's instruction set.
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16);
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16);
 
     /// One integral row: `dst[x] = prev[x] + f32(src[0] + … + src[x])` (the prefix is exact),
     /// or the prefix alone without `prev`. All slices are `dst.len()` long; `scratch` is for
@@ -784,7 +836,7 @@ struct PortableKernel;
 
 impl BlockKernel for PortableKernel {
     #[inline(always)]
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], _recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
         let w = out.len();
         let (mut max_on, mut max_off) = (0i32, 0i32);
         for x0 in (0..w).step_by(LANES) {
@@ -838,15 +890,17 @@ struct Avx512Kernel;
 
 #[cfg(target_arch = "x86_64")]
 impl BlockKernel for Avx512Kernel {
+    const RECIPROCALS: bool = true;
+
     /// The loop is bound by the vector ports (0 and 5), not by the divider (replacing the six
     /// divisions by an exact FMA-based quotient was measured slower), so it saves uops: with
     /// |t| ≤ 255 (always, unless the f32 integral is off by more than a box area) on and off
     /// are (Σ|t| ± Σt)/2, no masking, and two blocks share one 32 × i16 register for that tail
     /// (`vpackssdw`). A step where some |t| > 255 (or saturated) is redone by the exact 16-lane
     /// code, which wraps |t| mod 256 as OpenCV does.
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+    #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
         use std::arch::x86_64::*;
         let w = out.len();
         let zero = _mm512_setzero_si512();
@@ -878,7 +932,13 @@ impl BlockKernel for Avx512Kernel {
                         _mm512_loadu_ps(top.offset(n)),
                     )
                 };
-                let mean = _mm512_div_ps(_mm512_sub_ps(s, $c), unsafe { _mm512_loadu_ps(dens[$si].as_ptr().add($x)) });
+                // (S − c)/den rounded as the division, by FMA (`exact_quotient_f32`): the same
+                // number of uops as `vdivps`, without its 10-cycle-per-16-lanes divider.
+                let num = _mm512_sub_ps(s, $c);
+                let y = unsafe { _mm512_loadu_ps(recips[$si].as_ptr().add($x)) };
+                let q0 = _mm512_mul_ps(num, y);
+                let den = unsafe { _mm512_loadu_ps(dens[$si].as_ptr().add($x)) };
+                let mean = _mm512_fmadd_ps(_mm512_fnmadd_ps(q0, den, num), y, q0);
                 _mm512_cvttps_epi32(_mm512_sub_ps($c, mean))
             }};
         }
@@ -952,7 +1012,7 @@ impl BlockKernel for Avx512Kernel {
     /// four shifted adds (`valignd`), the running total carried as a broadcast vector that is
     /// advanced by the block's own total (so the only dependency from block to block is one
     /// add), converted and added to the row above in the same pass.
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+    #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
     unsafe fn prefix_row(src: &[u8], prev: Option<&[f32]>, _scratch: &mut [u32], dst: &mut [f32]) {
         use std::arch::x86_64::*;
@@ -991,7 +1051,7 @@ impl BlockKernel for Avx512Kernel {
     /// permute that gives each 128-bit lane 4 pixels plus a dword of ones, two byte shuffles
     /// into the word pairs (B, G) and (R, 1), and two `vpmaddwd` with (3735, 19235) and
     /// (9798, 2^14), whose sum is OpenCV's `3735·B + 19235·G + 9798·R + 2^14`.
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+    #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
     unsafe fn gray(src: &[u8], dst: &mut [u8]) {
         use std::arch::x86_64::*;
@@ -1032,7 +1092,7 @@ struct Avx2Kernel;
 impl BlockKernel for Avx2Kernel {
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], _recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
         use std::arch::x86_64::*;
         let w = out.len();
         let zero = _mm256_setzero_si256();
@@ -1246,7 +1306,7 @@ mod dispatch {
         };
     }
     isa_module!(avx2, "avx2", Avx2Kernel);
-    isa_module!(avx512, "avx2,avx512f,avx512bw,avx512vl,avx512dq", Avx512Kernel);
+    isa_module!(avx512, "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq", Avx512Kernel);
 
     pub(super) fn smooth_band(
         isa: Isa,
@@ -1420,6 +1480,43 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Every denominator stage 4 can meet (1 ≤ b < 225²), each with numerators of every
+    /// magnitude: random integers up to 2²⁴ (stage 4's numerators are integers below that),
+    /// random floats, and the hardest ones, a/b within a few ulps of a rounding boundary.
+    #[test]
+    fn exact_quotient_equals_division() {
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let mut checked = 0u64;
+        for b in 1..225u32 * 225 {
+            let bf = b as f32;
+            let y = 1.0 / bf;
+            let mut check = |a: f32| {
+                assert_eq!(exact_quotient_f32(a, bf, y).to_bits(), (a / bf).to_bits(), "a={a:e} b={b}");
+                assert_eq!(exact_quotient_f32(-a, bf, y).to_bits(), (-a / bf).to_bits(), "a={:e} b={b}", -a);
+                checked += 1;
+            };
+            assert_eq!(exact_quotient_f32(0.0, bf, y).to_bits(), 0);
+            for _ in 0..8 {
+                check((next() % (1 << 24)) as f32);
+                check(f32::from_bits((next() % 0x7E00_0000) as u32 + 0x0100_0000));
+                // A midpoint M between two neighbouring floats (a quotient in [1, 2^24)), and the
+                // float numerators nearest to b·M.
+                let m = f64::from_bits(((next() % (24 << 52)) + (1023 << 52)) & !((1 << 28) - 1) | (1 << 28));
+                let near = (m * b as f64) as f32;
+                for k in -2i32..=2 {
+                    check(f32::from_bits((near.to_bits() as i32 + k) as u32));
+                }
+            }
+        }
+        assert!(checked > 2_000_000);
     }
 
     #[test]
