@@ -1084,59 +1084,122 @@ impl BlockKernel for Avx512Kernel {
     }
 }
 
-/// AVX2: two 8-lane registers per block.
+/// AVX2 (with FMA): the AVX-512 kernel's method on 8-lane registers, 16 pixels a step.
 #[cfg(target_arch = "x86_64")]
 struct Avx2Kernel;
 
 #[cfg(target_arch = "x86_64")]
 impl BlockKernel for Avx2Kernel {
-    #[target_feature(enable = "avx2")]
+    const RECIPROCALS: bool = true;
+
+    /// As [`Avx512Kernel`]'s: the exact FMA quotient, the integer tail in 16-bit lanes for two
+    /// 8-lane halves at once, and the exact 8-lane code for a step with some |t| > 255 and
+    /// for the last, partial step.
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], _recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
         use std::arch::x86_64::*;
         let w = out.len();
         let zero = _mm256_setzero_si256();
         let low_byte = _mm256_set1_epi32(0xFF);
+        let high_bits = _mm256_set1_epi16(0xFF00u16 as i16);
         let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
         let (mut max_on, mut max_off) = (zero, zero);
-        let mut xo = 0;
-        while xo < w {
-            // SAFETY (every load): the caller guarantees xo + 8 ≤ wl ≤ every slice's length.
-            let c = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(unsafe { _mm_loadl_epi64(centre.as_ptr().add(xo).cast()) }));
-            let (mut acc_on, mut acc_all) = (zero, zero);
-            macro_rules! at {
-                ($row:expr, $off:expr) => {
-                    unsafe { _mm256_loadu_ps($row.as_ptr().add(PAD + 1 + xo).offset($off)) }
-                };
-            }
-            for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-                let [top, bottom] = rows[si];
-                let n = n as isize;
-                let s = _mm256_sub_ps(_mm256_sub_ps(_mm256_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
-                let mean = _mm256_div_ps(_mm256_sub_ps(s, c), unsafe { _mm256_loadu_ps(dens[si].as_ptr().add(xo)) });
-                let t = _mm256_cvttps_epi32(_mm256_sub_ps(c, mean));
-                let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
-                acc_all = _mm256_add_epi32(acc_all, a);
-                acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
-            }
-            let acc_off = _mm256_sub_epi32(acc_all, acc_on);
-            let packed = _mm256_or_si256(acc_on, _mm256_slli_epi32::<16>(acc_off));
-            // Lanes past W (the last block's padding) are neither stored nor counted.
-            let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32((w - xo).min(8) as i32), lane);
-            max_on = _mm256_max_epi32(max_on, _mm256_and_si256(acc_on, valid));
-            max_off = _mm256_max_epi32(max_off, _mm256_and_si256(acc_off, valid));
-            // SAFETY: the lanes stored are inside `out` (xo + lane < w).
-            unsafe { _mm256_maskstore_epi32(out.as_mut_ptr().add(xo).cast(), valid, packed) };
-            xo += 8;
+        let (mut max_on16, mut max_off16) = (zero, zero);
+        // SAFETY (every load in this function): the caller guarantees x + 8 ≤ wl ≤ every
+        // slice's length for every step start x below.
+        macro_rules! centre {
+            ($x:expr) => {
+                _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(unsafe { _mm_loadl_epi64(centre.as_ptr().add($x).cast()) }))
+            };
         }
-        let (mut l_on, mut l_off) = ([0i32; 8], [0i32; 8]);
-        // SAFETY: 8 i32 each.
+        macro_rules! response {
+            ($si:expr, $x:expr, $c:expr) => {{
+                let [top, bottom] = rows[$si];
+                let n = SURROUND_HALF_SIZES[$si] as isize;
+                let (top, bottom) = unsafe { (top.as_ptr().add(PAD + 1 + $x), bottom.as_ptr().add(PAD + 1 + $x)) };
+                let s = unsafe {
+                    _mm256_sub_ps(
+                        _mm256_sub_ps(
+                            _mm256_add_ps(_mm256_loadu_ps(bottom.offset(n)), _mm256_loadu_ps(top.offset(-n))),
+                            _mm256_loadu_ps(bottom.offset(-n)),
+                        ),
+                        _mm256_loadu_ps(top.offset(n)),
+                    )
+                };
+                let num = _mm256_sub_ps(s, $c);
+                let y = unsafe { _mm256_loadu_ps(recips[$si].as_ptr().add($x)) };
+                let q0 = _mm256_mul_ps(num, y);
+                let den = unsafe { _mm256_loadu_ps(dens[$si].as_ptr().add($x)) };
+                let mean = _mm256_fmadd_ps(_mm256_fnmadd_ps(q0, den, num), y, q0);
+                _mm256_cvttps_epi32(_mm256_sub_ps($c, mean))
+            }};
+        }
+        macro_rules! step8 {
+            ($x:expr) => {{
+                let x: usize = $x;
+                let c = centre!(x);
+                let (mut acc_on, mut acc_all) = (zero, zero);
+                for si in 0..6 {
+                    let t = response!(si, x, c);
+                    let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
+                    acc_all = _mm256_add_epi32(acc_all, a);
+                    acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
+                }
+                let acc_off = _mm256_sub_epi32(acc_all, acc_on);
+                let packed = _mm256_or_si256(acc_on, _mm256_slli_epi32::<16>(acc_off));
+                // Lanes past W (the last block's padding) are neither stored nor counted.
+                let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32((w - x).min(8) as i32), lane);
+                max_on = _mm256_max_epi32(max_on, _mm256_and_si256(acc_on, valid));
+                max_off = _mm256_max_epi32(max_off, _mm256_and_si256(acc_off, valid));
+                // SAFETY: the lanes stored are inside `out` (x + lane < w).
+                unsafe { _mm256_maskstore_epi32(out.as_mut_ptr().add(x).cast(), valid, packed) };
+            }};
+        }
+        let mut x0 = 0;
+        while x0 + 16 <= w {
+            let (c0, c1) = (centre!(x0), centre!(x0 + 8));
+            let (mut sum_abs, mut sum_t, mut seen) = (zero, zero, zero);
+            for si in 0..6 {
+                // Saturating, interleaved per 128-bit lane: [x0+0..4, x0+8..12, x0+4..8, …].
+                let t = _mm256_packs_epi32(response!(si, x0, c0), response!(si, x0 + 8, c1));
+                let a = _mm256_abs_epi16(t);
+                sum_abs = _mm256_add_epi16(sum_abs, a);
+                sum_t = _mm256_add_epi16(sum_t, t);
+                seen = _mm256_or_si256(seen, a);
+            }
+            if _mm256_testz_si256(seen, high_bits) == 0 {
+                step8!(x0);
+                step8!(x0 + 8);
+            } else {
+                let on = _mm256_srli_epi16::<1>(_mm256_add_epi16(sum_abs, sum_t));
+                let off = _mm256_srli_epi16::<1>(_mm256_sub_epi16(sum_abs, sum_t));
+                max_on16 = _mm256_max_epi16(max_on16, on);
+                max_off16 = _mm256_max_epi16(max_off16, off);
+                // SAFETY: x0 + 16 ≤ w = out.len().
+                unsafe {
+                    _mm256_storeu_si256(out.as_mut_ptr().add(x0).cast(), _mm256_unpacklo_epi16(on, off));
+                    _mm256_storeu_si256(out.as_mut_ptr().add(x0 + 8).cast(), _mm256_unpackhi_epi16(on, off));
+                }
+            }
+            x0 += 16;
+        }
+        while x0 < w {
+            step8!(x0);
+            x0 += 8;
+        }
+        let (mut l_on, mut l_off, mut l_on16, mut l_off16) = ([0i32; 8], [0i32; 8], [0u16; 16], [0u16; 16]);
+        // SAFETY: 32 bytes each.
         unsafe {
             _mm256_storeu_si256(l_on.as_mut_ptr().cast(), max_on);
             _mm256_storeu_si256(l_off.as_mut_ptr().cast(), max_off);
+            _mm256_storeu_si256(l_on16.as_mut_ptr().cast(), max_on16);
+            _mm256_storeu_si256(l_off16.as_mut_ptr().cast(), max_off16);
         }
         // Sums of six u8 values: ≤ 1530.
-        (l_on.into_iter().fold(0, i32::max) as u16, l_off.into_iter().fold(0, i32::max) as u16)
+        let on = l_on.into_iter().fold(0, i32::max).max(l_on16.into_iter().fold(0, u16::max) as i32);
+        let off = l_off.into_iter().fold(0, i32::max).max(l_off16.into_iter().fold(0, u16::max) as i32);
+        (on as u16, off as u16)
     }
 }
 
@@ -1517,6 +1580,85 @@ mod tests {
             }
         }
         assert!(checked > 2_000_000);
+    }
+
+    /// The vector row kernels against the portable one on integral rows that are partly
+    /// garbage: responses of any size (|t| > 255, saturating the 16-bit tail, NaN), so both the
+    /// fast steps and the exact fallback run, in every mix, and the partial last step.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn row_kernels_agree_on_arbitrary_integrals() {
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for (case, &w) in [1usize, 15, 16, 31, 32, 33, 70, 100, 129].iter().cycle().take(60).enumerate() {
+            let wl = w.div_ceil(LANES) * LANES;
+            let stride = integral_stride(w);
+            // The integral of a random 240-row image (so |t| ≤ 255) and the true denominators
+            // at row 120 (inside for every n), then garbage in some entries: none in the first
+            // cases, up to 1 in 4 later.
+            let garbage = [0u64, 0, 64, 16, 4][case % 5];
+            let h = 240;
+            let mut integ = vec![vec![0.0f32; stride]; h + 1];
+            for y in 0..h {
+                let mut acc = 0u32;
+                for x in 0..stride - PAD - 1 {
+                    if x < w {
+                        acc += (next() % 256) as u32;
+                    }
+                    integ[y + 1][PAD + 1 + x] = integ[y][PAD + 1 + x] + acc as f32;
+                }
+            }
+            let mut rows_store: Vec<Vec<f32>> = Vec::new();
+            let mut dens_store: Vec<Vec<f32>> = Vec::new();
+            for &n in &SURROUND_HALF_SIZES {
+                rows_store.push(integ[121 - n].clone());
+                rows_store.push(integ[121 + n].clone());
+                dens_store.push(
+                    (0..wl)
+                        .map(|x| if x < w { (((x + n + 1).min(w) - (x + 1).saturating_sub(n)) * 2 * n) as f32 - 1.0 } else { 1.0 })
+                        .collect(),
+                );
+            }
+            for row in rows_store.iter_mut() {
+                for v in row.iter_mut() {
+                    if garbage > 0 && next() % garbage == 0 {
+                        *v = match next() % 4 {
+                            0 => f32::NAN,
+                            1 => -((next() % (1 << 30)) as f32),
+                            _ => (next() % (1 << 26)) as f32,
+                        };
+                    }
+                }
+            }
+            let rows: [[&[f32]; 2]; 6] = std::array::from_fn(|si| [&rows_store[2 * si][..], &rows_store[2 * si + 1][..]]);
+            let recips_store: Vec<Vec<f32>> = dens_store.iter().map(|d| d.iter().map(|&d| 1.0 / d).collect()).collect();
+            let dens: [&[f32]; 6] = std::array::from_fn(|si| &dens_store[si][..]);
+            let recips: [&[f32]; 6] = std::array::from_fn(|si| &recips_store[si][..]);
+            let centre: Vec<u8> = (0..wl).map(|x| if x < w { (integ[121][PAD + 1 + x] - integ[120][PAD + 1 + x] - if x > 0 { integ[121][PAD + x] - integ[120][PAD + x] } else { 0.0 }) as u8 } else { 0 }).collect();
+            let mut want = vec![0.0f32; w];
+            // SAFETY: all slices have the lengths `row` requires (wl, stride ≥ PAD + 1 + wl + PAD).
+            let want_max = unsafe { PortableKernel::row(&rows, &dens, &recips, &centre, &mut want) };
+            let mut kernels: Vec<(&str, unsafe fn(&[[&[f32]; 2]; 6], &[&[f32]; 6], &[&[f32]; 6], &[u8], &mut [f32]) -> (u16, u16))> = Vec::new();
+            if Isa::Avx2.is_available() {
+                kernels.push(("avx2", Avx2Kernel::row));
+            }
+            if Isa::Avx512.is_available() {
+                kernels.push(("avx512", Avx512Kernel::row));
+            }
+            for (name, row) in kernels {
+                let mut got = vec![0.0f32; w];
+                // SAFETY: as above, and the CPU supports the kernel (checked).
+                let got_max = unsafe { row(&rows, &dens, &recips, &centre, &mut got) };
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "{name} w={w} garbage 1/{garbage}");
+                assert_eq!(got_max, want_max, "{name} w={w} garbage 1/{garbage}");
+            }
+        }
     }
 
     #[test]
