@@ -31,23 +31,35 @@
 //!
 //! # Speed
 //! Every pass runs over contiguous row slices; the hot passes are compiled three times
-//! (portable, AVX2, AVX-512) and picked at run time. The innermost block of step 4 (all six
-//! scales for 16 pixels, see `BlockKernel`) and the row prefix sums of step 3 are written with
-//! explicit AVX2/AVX-512 intrinsics, the rest is vectorised by LLVM. Integer arithmetic wherever
-//! it is exact, f32 exactly where OpenCV uses f32 (Rust never fuses or reorders float
-//! operations, so the vectorised result equals the scalar one bit for bit). Step 5 needs no
-//! division: OpenCV's `trunc(255·f32(v/m))` equals ⌊255·v/m⌋ for every v ≤ m ≤ 1530, computed
-//! as `trunc(v·f32(255/m) + 2⁻¹¹)` (see `scaled`; checked on all 1.2 million cases). The
-//! clamping of boxes at the image border is done by padding every integral row with 112 copies
-//! of its first/last value, so the border needs no separate code path. Optional row-band
-//! threading (`std::thread::scope`) keeps results identical: the only sequential dependency
-//! (the f32 integral along y) is split by columns instead.
+//! (portable, AVX2 + FMA, AVX-512) and picked at run time. Step 4 (all six scales of one row,
+//! see `BlockKernel::row`), the row prefix sums of step 3 and the BGR→gray conversion are
+//! written with explicit AVX2/AVX-512 intrinsics, the rest is vectorised by LLVM. Integer
+//! arithmetic wherever it is exact, f32 exactly where OpenCV uses f32 (Rust never fuses or
+//! reorders float operations on its own, so the vectorised result equals the scalar one bit
+//! for bit). What makes step 4 fast, exactly:
+//! - the surround mean `(S − c)/den` is computed without the divider as
+//!   `fma(fma(−q0, den, S − c), 1/den, q0)`, `q0 = (S − c)·(1/den)`, which is the correctly
+//!   rounded quotient for every f32 numerator and every integer den ≤ 2²¹ (proof at
+//!   `exact_quotient_f32`, checked on every denominator); the divider (10 cycles per 16 f32
+//!   lanes) was the bound of the loop once the rest was trimmed;
+//! - the integer tail runs in 16-bit lanes for 32 pixels at once (`vpackssdw`), with on/off =
+//!   (Σ|t| ± Σt)/2, valid when every |t| ≤ 255, which is checked (one OR per scale): a step
+//!   where it fails is redone by the exact 32-bit code, which wraps |t| mod 256 as OpenCV does;
+//! - the kernel reads the gray row as bytes, keeps the row maxima in registers and writes
+//!   `on | off << 16` into the output buffer, which step 5 normalises in place (no on/off
+//!   buffers, 1.2 MB less traffic at 640×480);
+//! - the integral rows are 64-byte aligned and padded (127 zeros on the left, copies of the row
+//!   total on the right), so box clamping at the border needs no separate code path.
 //!
-//! Tried and measured slower (criterion and `examples/vsf_loop.rs`, same machine): a
-//! division-free step 4 (an exact integer reformulation with a reciprocal and a remainder
-//! correction: more instructions than the division it saves, which is not the bottleneck),
-//! streaming stages 1–3 row by row through a 226-row integral ring (3–7 % slower even at
-//! 1280×720), lookup tables, column tiling, and writing the output from the block loop.
+//! Step 5 needs no division either: OpenCV's `trunc(255·f32(v/m))` equals ⌊255·v/m⌋ for every
+//! v ≤ m ≤ 1530, computed as `trunc(v·f32(255/m) + 2⁻¹¹)` (see `scaled`; checked on all 1.2
+//! million cases). Optional row-band threading (`std::thread::scope`) keeps results identical:
+//! the only sequential dependency (the f32 integral along y) is split by columns instead.
+//!
+//! Tried and measured slower (criterion and `examples/vsf_loop.rs`, same machine): an exact
+//! integer reformulation of step 4 with a reciprocal and a remainder correction (more uops than
+//! the division), streaming stages 1–3 row by row through a 226-row integral ring (3–7 % slower
+//! even at 1280×720), lookup tables, column tiling.
 
 use crate::error::{CoreError, Result};
 
@@ -1643,7 +1655,8 @@ mod tests {
             let mut want = vec![0.0f32; w];
             // SAFETY: all slices have the lengths `row` requires (wl, stride ≥ PAD + 1 + wl + PAD).
             let want_max = unsafe { PortableKernel::row(&rows, &dens, &recips, &centre, &mut want) };
-            let mut kernels: Vec<(&str, unsafe fn(&[[&[f32]; 2]; 6], &[&[f32]; 6], &[&[f32]; 6], &[u8], &mut [f32]) -> (u16, u16))> = Vec::new();
+            type RowFn = unsafe fn(&[[&[f32]; 2]; 6], &[&[f32]; 6], &[&[f32]; 6], &[u8], &mut [f32]) -> (u16, u16);
+            let mut kernels: Vec<(&str, RowFn)> = Vec::new();
             if Isa::Avx2.is_available() {
                 kernels.push(("avx2", Avx2Kernel::row));
             }
