@@ -31,23 +31,35 @@
 //!
 //! # Speed
 //! Every pass runs over contiguous row slices; the hot passes are compiled three times
-//! (portable, AVX2, AVX-512) and picked at run time. The innermost block of step 4 (all six
-//! scales for 16 pixels, see `BlockKernel`) and the row prefix sums of step 3 are written with
-//! explicit AVX2/AVX-512 intrinsics, the rest is vectorised by LLVM. Integer arithmetic wherever
-//! it is exact, f32 exactly where OpenCV uses f32 (Rust never fuses or reorders float
-//! operations, so the vectorised result equals the scalar one bit for bit). Step 5 needs no
-//! division: OpenCV's `trunc(255·f32(v/m))` equals ⌊255·v/m⌋ for every v ≤ m ≤ 1530, computed
-//! as `trunc(v·f32(255/m) + 2⁻¹¹)` (see `scaled`; checked on all 1.2 million cases). The
-//! clamping of boxes at the image border is done by padding every integral row with 112 copies
-//! of its first/last value, so the border needs no separate code path. Optional row-band
-//! threading (`std::thread::scope`) keeps results identical: the only sequential dependency
-//! (the f32 integral along y) is split by columns instead.
+//! (portable, AVX2 + FMA, AVX-512) and picked at run time. Step 4 (all six scales of one row,
+//! see `BlockKernel::row`), the row prefix sums of step 3 and the BGR→gray conversion are
+//! written with explicit AVX2/AVX-512 intrinsics, the rest is vectorised by LLVM. Integer
+//! arithmetic wherever it is exact, f32 exactly where OpenCV uses f32 (Rust never fuses or
+//! reorders float operations on its own, so the vectorised result equals the scalar one bit
+//! for bit). What makes step 4 fast, exactly:
+//! - the surround mean `(S − c)/den` is computed without the divider as
+//!   `fma(fma(−q0, den, S − c), 1/den, q0)`, `q0 = (S − c)·(1/den)`, which is the correctly
+//!   rounded quotient for every f32 numerator and every integer den ≤ 2²¹ (proof at
+//!   `exact_quotient_f32`, checked on every denominator); the divider (10 cycles per 16 f32
+//!   lanes) was the bound of the loop once the rest was trimmed;
+//! - the integer tail runs in 16-bit lanes for 32 pixels at once (`vpackssdw`), with on/off =
+//!   (Σ|t| ± Σt)/2, valid when every |t| ≤ 255, which is checked (one OR per scale): a step
+//!   where it fails is redone by the exact 32-bit code, which wraps |t| mod 256 as OpenCV does;
+//! - the kernel reads the gray row as bytes, keeps the row maxima in registers and writes
+//!   `on | off << 16` into the output buffer, which step 5 normalises in place (no on/off
+//!   buffers, 1.2 MB less traffic at 640×480);
+//! - the integral rows are 64-byte aligned and padded (127 zeros on the left, copies of the row
+//!   total on the right), so box clamping at the border needs no separate code path.
 //!
-//! Tried and measured slower (criterion and `examples/vsf_loop.rs`, same machine): a
-//! division-free step 4 (an exact integer reformulation with a reciprocal and a remainder
-//! correction: more instructions than the division it saves, which is not the bottleneck),
-//! streaming stages 1–3 row by row through a 226-row integral ring (3–7 % slower even at
-//! 1280×720), lookup tables, column tiling, and writing the output from the block loop.
+//! Step 5 needs no division either: OpenCV's `trunc(255·f32(v/m))` equals ⌊255·v/m⌋ for every
+//! v ≤ m ≤ 1530, computed as `trunc(v·f32(255/m) + 2⁻¹¹)` (see `scaled`; checked on all 1.2
+//! million cases). Optional row-band threading (`std::thread::scope`) keeps results identical:
+//! the only sequential dependency (the f32 integral along y) is split by columns instead.
+//!
+//! Tried and measured slower (criterion and `examples/vsf_loop.rs`, same machine): an exact
+//! integer reformulation of step 4 with a reciprocal and a remainder correction (more uops than
+//! the division), streaming stages 1–3 row by row through a 226-row integral ring (3–7 % slower
+//! even at 1280×720), lookup tables, column tiling.
 
 use crate::error::{CoreError, Result};
 
@@ -55,8 +67,10 @@ use crate::error::{CoreError, Result};
 pub const SURROUND_HALF_SIZES: [usize; 6] = [12, 24, 48, 28, 56, 112];
 
 /// Integral rows are padded by this many columns on the left (zeros) and right (the row total),
-/// which turns the border clamp of every box into plain contiguous reads.
-const PAD: usize = 112;
+/// which turns the border clamp of every box into plain contiguous reads. At least the largest
+/// surround half-size, 112; 127 puts column x at index 128 + x, so with 64-byte aligned rows the
+/// corner loads of the scales n ≡ 0 (mod 16) do not straddle cache lines.
+const PAD: usize = 127;
 
 /// The smallest share of the image worth a thread of its own (see [`VsfOptions::threads`]).
 pub const MIN_PIXELS_PER_THREAD: usize = 65_536;
@@ -185,6 +199,7 @@ impl Isa {
                     && std::arch::is_x86_feature_detected!("avx512bw")
                     && std::arch::is_x86_feature_detected!("avx512vl")
                     && std::arch::is_x86_feature_detected!("avx512dq")
+                    && std::arch::is_x86_feature_detected!("fma")
             }
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
@@ -225,15 +240,13 @@ pub fn saliency_vsf_with(image: &ImageView<'_>, opts: VsfOptions) -> Result<Vec<
     Ok(out)
 }
 
-/// Reusable scratch memory of [`saliency_vsf_into`] (about 5 bytes per pixel plus the padded
-/// integral image, 4·(H+1)·(W+241) bytes). Reusing it across frames avoids the allocation and
+/// Reusable scratch memory of [`saliency_vsf_into`] (1 byte per pixel plus the padded integral
+/// image, 4·(H+1)·(W+241) bytes; the on/off sums live in the output buffer). Reusing it across frames avoids the allocation and
 /// page-fault cost of fresh buffers, which is a sizeable part of a ~1 ns/pixel kernel.
 #[derive(Default, Debug)]
 pub struct VsfWorkspace {
     gray: Vec<u8>,
     integral: Vec<f32>,
-    on: Vec<u16>,
-    off: Vec<u16>,
 }
 
 impl VsfWorkspace {
@@ -244,12 +257,13 @@ impl VsfWorkspace {
 
     /// Bytes currently held.
     pub fn capacity_bytes(&self) -> usize {
-        self.gray.capacity() + 4 * self.integral.capacity() + 2 * (self.on.capacity() + self.off.capacity())
+        self.gray.capacity() + 4 * self.integral.capacity()
     }
 
     /// Sized buffers (every element is overwritten by the stages before it is read, except
-    /// integral row 0, which is cleared here).
-    fn buffers(&mut self, h: usize, w: usize) -> (&mut [u8], &mut [f32], &mut [u16], &mut [u16]) {
+    /// integral row 0, which is cleared here, and the LANES bytes of gray padding after the
+    /// last row, which stage 3's last block reads and discards).
+    fn buffers(&mut self, h: usize, w: usize) -> (&mut [u8], &mut [f32]) {
         fn sized<T: Copy + Default>(v: &mut Vec<T>, n: usize) -> &mut [T] {
             if v.len() < n {
                 v.resize(n, T::default());
@@ -257,9 +271,9 @@ impl VsfWorkspace {
             &mut v[..n]
         }
         let stride = integral_stride(w);
-        let integral = sized(&mut self.integral, (h + 1) * stride);
+        let integral = aligned_f32(&mut self.integral, (h + 1) * stride);
         integral[..stride].fill(0.0);
-        (sized(&mut self.gray, h * w), integral, sized(&mut self.on, h * w), sized(&mut self.off, h * w))
+        (sized(&mut self.gray, h * w + LANES), integral)
     }
 }
 
@@ -311,7 +325,7 @@ pub fn saliency_vsf_in(
     let threads = opts.threads.min(h.div_ceil(16)).min((h * w).div_ceil(opts.min_pixels_per_thread.max(1))).max(1);
     let bands = split_rows(h, threads);
     let stride = integral_stride(w);
-    let (gray, integral, on, off) = workspace.buffers(h, w);
+    let (gray, integral) = workspace.buffers(h, w);
 
     // Stage 1 (row bands): gray, two blurs, row prefix sums into integral rows 1..=H; with one
     // band the f32 integral along y is accumulated right away (stage 2 fused).
@@ -343,43 +357,37 @@ pub fn saliency_vsf_in(
         }
         run_parallel(per_part, |mut rows| dispatch::accumulate_rows(isa, &mut rows));
     }
-    // Stage 3 (row bands): on/off responses summed over the six scales.
+    // Stage 3 (row bands): on/off responses summed over the six scales, packed into `out`.
     let mut max_on = 0u16;
     let mut max_off = 0u16;
     {
         let gray: &[u8] = gray;
         let integral: &[f32] = integral;
-        let mut on_rest: &mut [u16] = on;
-        let mut off_rest: &mut [u16] = off;
+        let mut out_rest: &mut [f32] = out;
         let mut jobs = Vec::with_capacity(bands.len());
         for &(y0, y1) in &bands {
-            let (a, ar) = std::mem::take(&mut on_rest).split_at_mut((y1 - y0) * w);
-            let (b, br) = std::mem::take(&mut off_rest).split_at_mut((y1 - y0) * w);
-            on_rest = ar;
-            off_rest = br;
-            jobs.push((y0, y1, a, b));
+            let (o, r) = std::mem::take(&mut out_rest).split_at_mut((y1 - y0) * w);
+            out_rest = r;
+            jobs.push((y0, y1, o));
         }
-        let maxima = run_parallel(jobs, |(y0, y1, a, b)| {
-            dispatch::scales_band(isa, gray, integral, h, w, y0, y1, a, b)
-        });
+        let maxima = run_parallel(jobs, |(y0, y1, o)| dispatch::scales_band(isa, gray, integral, h, w, y0, y1, o));
         for (a, b) in maxima {
             max_on = max_on.max(a);
             max_off = max_off.max(b);
         }
     }
-    // Stage 4 (row bands): normalisation through lookup tables into the output.
+    // Stage 4 (row bands): normalisation, in place.
     let luts = FinalLuts::new(max_on, max_off);
     {
         let luts = &luts;
-        let (on, off): (&[u16], &[u16]) = (on, off);
         let mut jobs = Vec::with_capacity(bands.len());
         let mut out_rest: &mut [f32] = out;
         for &(y0, y1) in &bands {
             let (o, r) = std::mem::take(&mut out_rest).split_at_mut((y1 - y0) * w);
             out_rest = r;
-            jobs.push((&on[y0 * w..y1 * w], &off[y0 * w..y1 * w], o));
+            jobs.push(o);
         }
-        run_parallel(jobs, |(a, b, o)| dispatch::finalize(isa, luts, a, b, o));
+        run_parallel(jobs, |o| dispatch::finalize(isa, luts, o));
     }
     Ok(())
 }
@@ -545,7 +553,8 @@ fn smooth_band_generic<K: BlockKernel>(
                 for (gi, &rr) in rows.iter().enumerate() {
                     let (gs, gstale) = ring0.claim(rr);
                     if gstale {
-                        bgr_row_to_gray(image.row(rr), ring0.row_mut(gs));
+                        // SAFETY: K's instruction set was checked by the dispatch.
+                        unsafe { K::gray(image.row(rr), ring0.row_mut(gs)) };
                     }
                     g[gi] = gs;
                 }
@@ -555,29 +564,20 @@ fn smooth_band_generic<K: BlockKernel>(
         }
         let dst = &mut gray_out[k * w..(k + 1) * w];
         blur_row(ring1.row(slots[0]), ring1.row(slots[1]), ring1.row(slots[2]), &mut tmp, dst);
-        // Integer row prefix, exact in f32 (≤ 255·W < 2^24 for any W < 65 794).
-        // SAFETY: K's instruction set was checked by the dispatch that instantiated this.
-        let total = unsafe { K::prefix(dst, &mut prefix) } as f32;
-        if fused {
+        // Integer row prefix, exact in f32 (≤ 255·W < 2^24 for any W < 65 794); fused: plus
+        // the integral row above, I[y+1] = I[y] + prefix, one f32 rounding.
+        let (prev, row): (Option<&[f32]>, &mut [f32]) = if fused {
             let (done, rest) = integral_rows.split_at_mut((k + 1) * stride);
-            let prev = &done[k * stride..];
-            let row = &mut rest[..stride];
-            // Left padding and column 0 stay 0; then I[y+1] = I[y] + prefix, one f32 rounding.
-            row[..PAD + 1].fill(0.0);
-            let (pv, rv) = (&prev[PAD + 1..PAD + 1 + w], &mut row[PAD + 1..PAD + 1 + w]);
-            for x in 0..w {
-                rv[x] = pv[x] + prefix[x] as f32;
-            }
-            let last = row[PAD + w];
-            row[PAD + 1 + w..].fill(last);
+            (Some(&done[k * stride + PAD + 1..k * stride + PAD + 1 + w]), &mut rest[..stride])
         } else {
-            let row = &mut integral_rows[k * stride..(k + 1) * stride];
-            row[..PAD + 1].fill(0.0);
-            for (o, &p) in row[PAD + 1..PAD + 1 + w].iter_mut().zip(prefix.iter()) {
-                *o = p as f32;
-            }
-            row[PAD + 1 + w..].fill(total);
-        }
+            (None, &mut integral_rows[k * stride..(k + 1) * stride])
+        };
+        // Left padding and column 0 are 0.
+        row[..PAD + 1].fill(0.0);
+        // SAFETY: K's instruction set was checked by the dispatch that instantiated this.
+        unsafe { K::prefix_row(dst, prev, &mut prefix, &mut row[PAD + 1..PAD + 1 + w]) };
+        let last = row[PAD + w];
+        row[PAD + 1 + w..].fill(last);
     }
 }
 
@@ -632,11 +632,12 @@ fn accumulate_rows_generic(rows: &mut [&mut [f32]]) {
     }
 }
 
-/// Stage 3 for rows `y0..y1`: the six centre–surround responses, summed, into `on`/`off`
-/// (band-local rows); returns the band maxima of on and off.
+/// Stage 3 for rows `y0..y1`: the six centre–surround responses, summed, packed as
+/// `on | off << 16` into the bits of the band's output rows (stage 4 unpacks them in place, so
+/// no separate on/off buffers travel through the caches); returns the band maxima of on and off.
 ///
-/// Pixels are processed in blocks of [`LANES`] with all six scales per block, so the on/off
-/// sums stay in vector registers; every block reads four integral rows per scale.
+/// Each row is one [`BlockKernel::row`] call: all six scales per block of [`LANES`] pixels, so
+/// the on/off sums and the running maxima stay in vector registers.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn scales_band_generic<K: BlockKernel>(
@@ -646,8 +647,7 @@ fn scales_band_generic<K: BlockKernel>(
     w: usize,
     y0: usize,
     y1: usize,
-    on: &mut [u16],
-    off: &mut [u16],
+    out: &mut [f32],
 ) -> (u16, u16) {
     let stride = integral_stride(w);
     let wl = w.div_ceil(LANES) * LANES;
@@ -661,62 +661,115 @@ fn scales_band_generic<K: BlockKernel>(
                 .collect()
         })
         .collect();
-    // Denominators `width·height − 1` per scale, recomputed only when the box height changes
-    // (near the top and bottom borders); exact small integers in f32.
-    let mut dens: [Vec<f32>; 6] = std::array::from_fn(|_| vec![1.0f32; wl]);
+    // Columns [n − 1, W − n) have the full width 2n: when the box height changes (near the top
+    // and bottom borders) their denominator is one value, filled, and only the border columns
+    // are recomputed.
+    let full: [(usize, usize); 6] = std::array::from_fn(|si| {
+        let n = SURROUND_HALF_SIZES[si];
+        let (a, b) = (n - 1, w.saturating_sub(n));
+        if a < b {
+            (a, b)
+        } else {
+            (0, 0)
+        }
+    });
+    // Denominators `width·height − 1` per scale: exact small integers in f32.
+    let mut den_store: [Vec<f32>; 6] = std::array::from_fn(|_| Vec::new());
+    let dens: [&mut [f32]; 6] = den_store.each_mut().map(|v| {
+        let d = aligned_f32(v, wl);
+        d.fill(1.0);
+        d
+    });
+    // Their f32 reciprocals, for the kernels that divide by FMA (see `exact_quotient_f32`).
+    let mut recip_store: [Vec<f32>; 6] = std::array::from_fn(|_| Vec::new());
+    let recips: [&mut [f32]; 6] = recip_store.each_mut().map(|v| {
+        let d = aligned_f32(v, wl);
+        d.fill(1.0);
+        d
+    });
     let mut den_h = [f32::NAN; 6];
-    let mut centre = vec![0.0f32; wl];
-    let mut row_on = vec![0i32; wl];
-    let mut row_off = vec![0i32; wl];
     let (mut max_on, mut max_off) = (0u16, 0u16);
     for (k, y) in (y0..y1).enumerate() {
-        for (c, &g) in centre.iter_mut().zip(&gray[y * w..(y + 1) * w]) {
-            *c = g as f32;
-        }
         // Per scale: box height, denominators, and the top and bottom integral rows (whole
         // padded rows; the kernels read the box corners at columns x ± n).
-        let mut heights = [0.0f32; 6];
         let mut rows: [[&[f32]; 2]; 6] = [[&[]; 2]; 6];
         for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
             let r1 = (y + 1).saturating_sub(n);
             let r2 = (y + n + 1).min(h);
-            heights[si] = (r2 - r1) as f32;
-            if den_h[si] != heights[si] {
-                den_h[si] = heights[si];
-                for (d, &wd) in dens[si].iter_mut().zip(&widths[si]) {
-                    *d = wd * heights[si] - 1.0;
+            let height = (r2 - r1) as f32;
+            if den_h[si] != height {
+                den_h[si] = height;
+                let (a, b) = full[si];
+                let (d, wd) = (&mut dens[si][..], &widths[si][..]);
+                let (d_left, d_rest) = d.split_at_mut(a);
+                let (d_mid, d_right) = d_rest.split_at_mut(b - a);
+                // (Two loops: a chained iterator would not vectorise.)
+                for (d, &wd) in d_left.iter_mut().zip(&wd[..a]) {
+                    *d = wd * height - 1.0;
+                }
+                for (d, &wd) in d_right.iter_mut().zip(&wd[b..]) {
+                    *d = wd * height - 1.0;
+                }
+                d_mid.fill((2 * n) as f32 * height - 1.0);
+                if K::RECIPROCALS {
+                    let (r, d) = (&mut recips[si][..], &dens[si][..]);
+                    let (r_left, r_rest) = r.split_at_mut(a);
+                    let (r_mid, r_right) = r_rest.split_at_mut(b - a);
+                    for (r, &d) in r_left.iter_mut().zip(&d[..a]) {
+                        *r = 1.0 / d;
+                    }
+                    for (r, &d) in r_right.iter_mut().zip(&d[b..]) {
+                        *r = 1.0 / d;
+                    }
+                    r_mid.fill(1.0 / ((2 * n) as f32 * height - 1.0));
                 }
             }
             // Whole padded rows (stride = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD).
             rows[si] = [&integral[r1 * stride..(r1 + 1) * stride], &integral[r2 * stride..(r2 + 1) * stride]];
         }
         let dens_rows: [&[f32]; 6] = std::array::from_fn(|si| &dens[si][..wl]);
-        let centre: &[f32] = &centre[..wl];
-        for b in 0..wl / LANES {
-            let x0 = b * LANES;
-            let (on_blk, off_blk) = (lanes_mut(&mut row_on, x0), lanes_mut(&mut row_off, x0));
-            // SAFETY: `dens_rows` and `centre` are exactly `wl` long and x0 + LANES ≤ wl
-            // (x0 = b·LANES with b < wl / LANES); the rows are `stride` = PAD + W + 1 + PAD +
-            // LANES ≥ PAD + 1 + wl + PAD long; K's instruction set was checked by the dispatch
-            // that instantiated this function for it.
-            unsafe { K::block(&rows, &dens_rows, centre, x0, on_blk, off_blk) };
-        }
-        let (o_on, o_off) = (&mut on[k * w..(k + 1) * w], &mut off[k * w..(k + 1) * w]);
-        // Sums of six u8 values: ≤ 1530, exact in u16.
-        for (o, &v) in o_on.iter_mut().zip(&row_on[..w]) {
-            *o = v as u16;
-        }
-        for (o, &v) in o_off.iter_mut().zip(&row_off[..w]) {
-            *o = v as u16;
-        }
-        max_on = o_on.iter().fold(max_on, |m, &v| m.max(v));
-        max_off = o_off.iter().fold(max_off, |m, &v| m.max(v));
+        let recip_rows: [&[f32]; 6] = std::array::from_fn(|si| &recips[si][..wl]);
+        let centre = &gray[y * w..];
+        assert!(centre.len() >= wl, "gray buffer padded for the last block");
+        // SAFETY: `dens_rows` and `recip_rows` are exactly `wl` long, `centre` at least `wl` (checked); the rows
+        // are `stride` = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD long; K's instruction
+        // set was checked by the dispatch that instantiated this function for it.
+        let (a, b) = unsafe { K::row(&rows, &dens_rows, &recip_rows, centre, &mut out[k * w..(k + 1) * w]) };
+        max_on = max_on.max(a);
+        max_off = max_off.max(b);
     }
     (max_on, max_off)
 }
 
 /// Pixels per block of stage 3 (one AVX-512 register of f32, two AVX2 ones).
 const LANES: usize = 16;
+
+/// `a / b` rounded to f32, without a division: `q0 = a·y`, `q = fma(fma(−q0, b, a), y, q0)`
+/// with `y = 1.0 / b` (f32, precomputed). The vector kernels compute exactly this.
+///
+/// It equals the division for every finite f32 `a` (no overflow) and every integer `b` in
+/// [1, 2²¹] (stage 4's denominators are below 225² = 50 625). Let Q = a/b ≠ 0 lie in
+/// [2^e, 2^(e+1)) and u = ulp(Q) = 2^(e−23):
+/// 1. y is 1/b correctly rounded, so |b·y − 1| ≤ 2⁻²⁴, |a·y − Q| < u and |q0 − Q| < 2u.
+/// 2. r = a − q0·b is a multiple of u/2 (|a| ≥ |Q| makes a a multiple of u; q0 ≥ 2^(e−1) makes
+///    q0·b one of u/2) and |r| = b·|Q − q0| < 2b·u: fewer than 4b ≤ 2²³ steps, so r is exact
+///    and the inner FMA returns it unrounded.
+/// 3. The outer FMA rounds q0 + r·y = Q + (Q − q0)(b·y − 1) once, i.e. Q off by less than
+///    2u·2⁻²⁴ = u·2⁻²³.
+/// 4. A rounding boundary M next to Q (a midpoint, odd·2^(e−24), or odd·2^(e−25) just below
+///    2^e) is never Q itself (a = b·M would need an odd part of 25 bits or more) and a − b·M is
+///    a nonzero multiple of 2^(e−25), so |Q − M| ≥ 2^(e−25)/b = u/(4b) ≥ u·2⁻²³.
+///
+/// So no boundary separates Q from the value the outer FMA rounds: it returns f32(a/b).
+/// a = +0 gives +0; a = −0 gives +0 too, not −0, which cannot matter here: stage 4's numerator
+/// S − c is never −0 (x − x is +0), and c − (±0) is the same. (Checked on every b < 225² by
+/// `exact_quotient_equals_division`.)
+#[cfg_attr(not(test), allow(dead_code))]
+#[inline(always)]
+fn exact_quotient_f32(a: f32, b: f32, y: f32) -> f32 {
+    let q0 = a * y;
+    (-q0).mul_add(b, a).mul_add(y, q0)
+}
 
 /// `&s[x0..x0 + LANES]` as an array, without the bounds check.
 ///
@@ -729,13 +782,8 @@ unsafe fn lanes_unchecked<T>(s: &[T], x0: usize) -> &[T; LANES] {
     unsafe { &*(s.as_ptr().add(x0) as *const [T; LANES]) }
 }
 
-#[inline(always)]
-fn lanes_mut<T>(s: &mut [T], x0: usize) -> &mut [T; LANES] {
-    (&mut s[x0..x0 + LANES]).try_into().expect("block inside the row")
-}
-
 /// Stage 3's innermost work, compiled per instruction set: the six centre–surround responses
-/// of one block of [`LANES`] pixels (module docs, step 4), summed into on and off.
+/// of one image row (module docs, step 4), summed into on and off, in blocks of [`LANES`].
 ///
 /// For every scale: `S = ((b_hi + t_lo) − b_lo) − t_hi` (the four integral corners), the
 /// surround mean `m = (S − c) / den`, `t = trunc(c − m)` with x86's conversion (NaN or
@@ -743,30 +791,55 @@ fn lanes_mut<T>(s: &mut [T], x0: usize) -> &mut [T; LANES] {
 /// |c − m| < 2²⁶), then `a = |t| mod 256` (OpenCV's u8 truncation) is added to on if t > 0,
 /// to off if t < 0. The kernels keep on + off and on, and subtract once per block.
 trait BlockKernel {
-    /// `rows[s]` = the top and bottom padded integral rows of scale s (column x at index
-    /// PAD + 1 + x, read at x0 − n … x0 + n + LANES), `dens[s]` its denominators and
-    /// `centre` the centre values (read at `x0..x0 + LANES`).
+    /// Whether [`BlockKernel::row`] reads `recips` (which stage 3 fills only then).
+    const RECIPROCALS: bool = false;
+
+    /// One row: `rows[s]` = the top and bottom padded integral rows of scale s (column x at
+    /// index PAD + 1 + x, read at x0 − n … x0 + n + LANES for every block x0), `dens[s]` its
+    /// denominators and `recips[s]` their f32 reciprocals (both read at `x0..x0 + LANES`;
+    /// `recips` only if [`BlockKernel::RECIPROCALS`]), `centre` the row's gray values (read at
+    /// `x0..x0 + LANES`: the lanes past `out.len()` are padding and are discarded). Writes
+    /// `on | off << 16` as the bits of `out[x]` for every x and returns the row maxima of on
+    /// and off.
     ///
     /// # Safety
-    /// `dens` and `centre` are at least `x0 + LANES` long, the rows at least
-    /// `PAD + 1 + x0 + PAD + LANES`, and the CPU supports the kernel's instruction set.
-    unsafe fn block(
-        rows: &[[&[f32]; 2]; 6],
-        dens: &[&[f32]; 6],
-        centre: &[f32],
-        x0: usize,
-        on: &mut [i32; LANES],
-        off: &mut [i32; LANES],
-    );
+    /// With wl = `out.len()` rounded up to a multiple of LANES: `dens`, `recips` and `centre`
+    /// are at least wl long, the rows at least `PAD + 1 + wl + PAD`, and the CPU supports the
+    /// kernel's instruction set.
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16);
 
-    /// Inclusive prefix sums of `src` into `dst` (same length); returns the total
-    /// ([`row_prefix`] unless a kernel has a faster one).
+    /// One integral row: `dst[x] = prev[x] + f32(src[0] + … + src[x])` (the prefix is exact),
+    /// or the prefix alone without `prev`. All slices are `dst.len()` long; `scratch` is for
+    /// kernels that need it ([`row_prefix`] unless a kernel has a faster way).
     ///
     /// # Safety
     /// The CPU supports the kernel's instruction set.
     #[inline(always)]
-    unsafe fn prefix(src: &[u8], dst: &mut [u32]) -> u32 {
-        row_prefix(src, dst)
+    unsafe fn prefix_row(src: &[u8], prev: Option<&[f32]>, scratch: &mut [u32], dst: &mut [f32]) {
+        let n = dst.len();
+        row_prefix(&src[..n], &mut scratch[..n]);
+        match prev {
+            Some(prev) => {
+                for ((d, &p), &s) in dst.iter_mut().zip(&prev[..n]).zip(&scratch[..n]) {
+                    *d = p + s as f32;
+                }
+            }
+            None => {
+                for (d, &s) in dst.iter_mut().zip(&scratch[..n]) {
+                    *d = s as f32;
+                }
+            }
+        }
+    }
+
+    /// One BGR row (`src`, 3 bytes a pixel) to gray (`dst`), [`bgr_row_to_gray`] unless a
+    /// kernel has a faster one.
+    ///
+    /// # Safety
+    /// The CPU supports the kernel's instruction set.
+    #[inline(always)]
+    unsafe fn gray(src: &[u8], dst: &mut [u8]) {
+        bgr_row_to_gray(src, dst)
     }
 }
 
@@ -775,192 +848,388 @@ struct PortableKernel;
 
 impl BlockKernel for PortableKernel {
     #[inline(always)]
-    unsafe fn block(
-        rows: &[[&[f32]; 2]; 6],
-        dens: &[&[f32]; 6],
-        centre: &[f32],
-        x0: usize,
-        on: &mut [i32; LANES],
-        off: &mut [i32; LANES],
-    ) {
-        // SAFETY: the caller guarantees x0 + LANES ≤ every length.
-        let c = unsafe { lanes_unchecked(centre, x0) };
-        let mut acc_on = [0i32; LANES];
-        let mut acc_all = [0i32; LANES];
-        for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-            let [top, bottom] = rows[si];
-            let (lo, hi) = (PAD + 1 + x0 - n, PAD + 1 + x0 + n);
-            let (b_hi, t_lo, b_lo, t_hi, den) = unsafe {
-                (
-                    lanes_unchecked(bottom, hi),
-                    lanes_unchecked(top, lo),
-                    lanes_unchecked(bottom, lo),
-                    lanes_unchecked(top, hi),
-                    lanes_unchecked(dens[si], x0),
-                )
-            };
-            for i in 0..LANES {
-                let s = ((b_hi[i] + t_lo[i]) - b_lo[i]) - t_hi[i];
-                let d = c[i] - (s - c[i]) / den[i];
-                let t = if d.abs() < 2_147_483_648.0 {
-                    // SAFETY: |d| < 2^31 (so d is not NaN either): representable as i32.
-                    unsafe { d.to_int_unchecked::<i32>() }
-                } else {
-                    i32::MIN
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], _recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+        let w = out.len();
+        let (mut max_on, mut max_off) = (0i32, 0i32);
+        for x0 in (0..w).step_by(LANES) {
+            // SAFETY: the caller guarantees x0 + LANES ≤ wl ≤ every length.
+            let g = unsafe { lanes_unchecked(centre, x0) };
+            let c: [f32; LANES] = std::array::from_fn(|i| g[i] as f32);
+            let mut acc_on = [0i32; LANES];
+            let mut acc_all = [0i32; LANES];
+            for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
+                let [top, bottom] = rows[si];
+                let (lo, hi) = (PAD + 1 + x0 - n, PAD + 1 + x0 + n);
+                let (b_hi, t_lo, b_lo, t_hi, den) = unsafe {
+                    (
+                        lanes_unchecked(bottom, hi),
+                        lanes_unchecked(top, lo),
+                        lanes_unchecked(bottom, lo),
+                        lanes_unchecked(top, hi),
+                        lanes_unchecked(dens[si], x0),
+                    )
                 };
-                let a = t.unsigned_abs() as i32 & 0xFF;
-                acc_all[i] += a;
-                acc_on[i] += if t > 0 { a } else { 0 };
+                for i in 0..LANES {
+                    let s = ((b_hi[i] + t_lo[i]) - b_lo[i]) - t_hi[i];
+                    let d = c[i] - (s - c[i]) / den[i];
+                    let t = if d.abs() < 2_147_483_648.0 {
+                        // SAFETY: |d| < 2^31 (so d is not NaN either): representable as i32.
+                        unsafe { d.to_int_unchecked::<i32>() }
+                    } else {
+                        i32::MIN
+                    };
+                    let a = t.unsigned_abs() as i32 & 0xFF;
+                    acc_all[i] += a;
+                    acc_on[i] += if t > 0 { a } else { 0 };
+                }
+            }
+            let n = LANES.min(w - x0);
+            for i in 0..n {
+                let (on, off) = (acc_on[i], acc_all[i] - acc_on[i]);
+                max_on = max_on.max(on);
+                max_off = max_off.max(off);
+                out[x0 + i] = f32::from_bits((on | off << 16) as u32);
             }
         }
-        for i in 0..LANES {
-            on[i] = acc_on[i];
-            off[i] = acc_all[i] - acc_on[i];
-        }
+        // Sums of six u8 values: ≤ 1530.
+        (max_on as u16, max_off as u16)
     }
 }
 
-/// AVX-512: one 16-lane register per block.
+/// AVX-512: 32 pixels per step (two 16-lane registers of f32), the integer tail in 16-bit lanes.
 #[cfg(target_arch = "x86_64")]
 struct Avx512Kernel;
 
 #[cfg(target_arch = "x86_64")]
 impl BlockKernel for Avx512Kernel {
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+    const RECIPROCALS: bool = true;
+
+    /// The loop is bound by the vector ports (0 and 5), not by the divider (replacing the six
+    /// divisions by an exact FMA-based quotient was measured slower), so it saves uops: with
+    /// |t| ≤ 255 (always, unless the f32 integral is off by more than a box area) on and off
+    /// are (Σ|t| ± Σt)/2, no masking, and two blocks share one 32 × i16 register for that tail
+    /// (`vpackssdw`). A step where some |t| > 255 (or saturated) is redone by the exact 16-lane
+    /// code, which wraps |t| mod 256 as OpenCV does.
+    #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
-    unsafe fn block(
-        rows: &[[&[f32]; 2]; 6],
-        dens: &[&[f32]; 6],
-        centre: &[f32],
-        x0: usize,
-        on: &mut [i32; LANES],
-        off: &mut [i32; LANES],
-    ) {
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
         use std::arch::x86_64::*;
-        // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
-        macro_rules! ld {
-            ($s:expr) => {
-                unsafe { _mm512_loadu_ps($s.as_ptr().add(x0)) }
-            };
-        }
-        let c = ld!(centre);
+        let w = out.len();
         let zero = _mm512_setzero_si512();
         let low_byte = _mm512_set1_epi32(0xFF);
-        let (mut acc_on, mut acc_all) = (zero, zero);
-        // The two row pointers at column x0; the box edges are constant offsets ±n from them.
-        macro_rules! at {
-            ($row:expr, $off:expr) => {
-                unsafe { _mm512_loadu_ps($row.as_ptr().add(PAD + 1 + x0).offset($off)) }
+        let high_bits = _mm512_set1_epi16(0xFF00u16 as i16);
+        // Row maxima: of the 16-lane steps (i32 lanes) and of the 32-lane steps (i16 lanes).
+        let (mut max_on, mut max_off) = (zero, zero);
+        let (mut max_on16, mut max_off16) = (zero, zero);
+        // The centre values at x as f32. SAFETY (every load in this function): the caller
+        // guarantees x + 16 ≤ wl ≤ every slice's length for every step start x below.
+        macro_rules! centre {
+            ($x:expr) => {
+                _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(centre.as_ptr().add($x).cast()) }))
             };
         }
-        for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-            let [top, bottom] = rows[si];
-            let n = n as isize;
-            let s = _mm512_sub_ps(_mm512_sub_ps(_mm512_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
-            let mean = _mm512_div_ps(_mm512_sub_ps(s, c), ld!(dens[si]));
-            let t = _mm512_cvttps_epi32(_mm512_sub_ps(c, mean));
-            let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
-            acc_all = _mm512_add_epi32(acc_all, a);
-            acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
+        // t = trunc(c − (S − c)/den) of scale `si` at columns x..x+16; the box edges are constant
+        // offsets ±n from the two row pointers.
+        macro_rules! response {
+            ($si:expr, $x:expr, $c:expr) => {{
+                let [top, bottom] = rows[$si];
+                let n = SURROUND_HALF_SIZES[$si] as isize;
+                let (top, bottom) = unsafe { (top.as_ptr().add(PAD + 1 + $x), bottom.as_ptr().add(PAD + 1 + $x)) };
+                let s = unsafe {
+                    _mm512_sub_ps(
+                        _mm512_sub_ps(
+                            _mm512_add_ps(_mm512_loadu_ps(bottom.offset(n)), _mm512_loadu_ps(top.offset(-n))),
+                            _mm512_loadu_ps(bottom.offset(-n)),
+                        ),
+                        _mm512_loadu_ps(top.offset(n)),
+                    )
+                };
+                // (S − c)/den rounded as the division, by FMA (`exact_quotient_f32`): the same
+                // number of uops as `vdivps`, without its 10-cycle-per-16-lanes divider.
+                let num = _mm512_sub_ps(s, $c);
+                let y = unsafe { _mm512_loadu_ps(recips[$si].as_ptr().add($x)) };
+                let q0 = _mm512_mul_ps(num, y);
+                let den = unsafe { _mm512_loadu_ps(dens[$si].as_ptr().add($x)) };
+                let mean = _mm512_fmadd_ps(_mm512_fnmadd_ps(q0, den, num), y, q0);
+                _mm512_cvttps_epi32(_mm512_sub_ps($c, mean))
+            }};
         }
-        // SAFETY: `on` and `off` are 16 i32 each.
-        unsafe {
-            _mm512_storeu_si512(on.as_mut_ptr().cast(), acc_on);
-            _mm512_storeu_si512(off.as_mut_ptr().cast(), _mm512_sub_epi32(acc_all, acc_on));
+        // The exact 16-lane step at x (any t), lanes past W neither stored nor counted.
+        macro_rules! step16 {
+            ($x:expr) => {{
+                let x: usize = $x;
+                let c = centre!(x);
+                let (mut acc_on, mut acc_all) = (zero, zero);
+                for si in 0..6 {
+                    let t = response!(si, x, c);
+                    let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
+                    acc_all = _mm512_add_epi32(acc_all, a);
+                    acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
+                }
+                let acc_off = _mm512_sub_epi32(acc_all, acc_on);
+                let packed = _mm512_or_si512(acc_on, _mm512_slli_epi32::<16>(acc_off));
+                let valid: __mmask16 = if w - x >= 16 { !0 } else { (1u16 << (w - x)) - 1 };
+                max_on = _mm512_mask_max_epi32(max_on, valid, max_on, acc_on);
+                max_off = _mm512_mask_max_epi32(max_off, valid, max_off, acc_off);
+                // SAFETY: the lanes stored are inside `out` (x + lane < w).
+                unsafe { _mm512_mask_storeu_epi32(out.as_mut_ptr().add(x).cast(), valid, packed) };
+            }};
         }
+        let mut x0 = 0;
+        while x0 + 32 <= w {
+            let (c0, c1) = (centre!(x0), centre!(x0 + 16));
+            let (mut sum_abs, mut sum_t, mut seen) = (zero, zero, zero);
+            for si in 0..6 {
+                // Saturating, interleaved per 128-bit lane: [x0+0..4, x0+16..20, x0+4..8, …].
+                let t = _mm512_packs_epi32(response!(si, x0, c0), response!(si, x0 + 16, c1));
+                let a = _mm512_abs_epi16(t);
+                sum_abs = _mm512_add_epi16(sum_abs, a);
+                sum_t = _mm512_add_epi16(sum_t, t);
+                seen = _mm512_or_si512(seen, a);
+            }
+            if _mm512_test_epi16_mask(seen, high_bits) != 0 {
+                step16!(x0);
+                step16!(x0 + 16);
+            } else {
+                // Σ|t| and Σt have the same parity; both sums ≤ 1530.
+                let on = _mm512_srli_epi16::<1>(_mm512_add_epi16(sum_abs, sum_t));
+                let off = _mm512_srli_epi16::<1>(_mm512_sub_epi16(sum_abs, sum_t));
+                max_on16 = _mm512_max_epi16(max_on16, on);
+                max_off16 = _mm512_max_epi16(max_off16, off);
+                // Interleaving on and off undoes the pack's lane order: the low halves are the
+                // pixels x0..x0+16 as `on | off << 16`, the high halves x0+16..x0+32.
+                // SAFETY: x0 + 32 ≤ w = out.len().
+                unsafe {
+                    _mm512_storeu_si512(out.as_mut_ptr().add(x0).cast(), _mm512_unpacklo_epi16(on, off));
+                    _mm512_storeu_si512(out.as_mut_ptr().add(x0 + 16).cast(), _mm512_unpackhi_epi16(on, off));
+                }
+            }
+            x0 += 32;
+        }
+        while x0 < w {
+            step16!(x0);
+            x0 += 16;
+        }
+        // Fold the i16 maxima (non-negative) into the i32 ones.
+        let widen = |v: __m512i| (v, _mm512_srli_epi32::<16>(v));
+        let (lo, hi) = widen(max_on16);
+        max_on = _mm512_max_epi32(max_on, _mm512_max_epi32(_mm512_and_si512(lo, _mm512_set1_epi32(0xFFFF)), hi));
+        let (lo, hi) = widen(max_off16);
+        max_off = _mm512_max_epi32(max_off, _mm512_max_epi32(_mm512_and_si512(lo, _mm512_set1_epi32(0xFFFF)), hi));
+        // Sums of six u8 values: ≤ 1530.
+        (_mm512_reduce_max_epi32(max_on) as u16, _mm512_reduce_max_epi32(max_off) as u16)
     }
 
-    /// [`row_prefix`] with AVX-512: 16 bytes per step, scanned in a register by four shifted adds
-    /// (`valignd`), the running total carried as a broadcast vector, so the only dependency from
-    /// block to block is one add and one permute.
-    #[target_feature(enable = "avx2,avx512f,avx512bw,avx512vl,avx512dq")]
+    /// [`BlockKernel::prefix_row`] with AVX-512: 16 bytes per step, scanned in a register by
+    /// four shifted adds (`valignd`), the running total carried as a broadcast vector that is
+    /// advanced by the block's own total (so the only dependency from block to block is one
+    /// add), converted and added to the row above in the same pass.
+    #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
-    unsafe fn prefix(src: &[u8], dst: &mut [u32]) -> u32 {
+    unsafe fn prefix_row(src: &[u8], prev: Option<&[f32]>, _scratch: &mut [u32], dst: &mut [f32]) {
         use std::arch::x86_64::*;
-        let n = src.len().min(dst.len());
+        let n = dst.len();
+        let (src, prev) = (&src[..n], prev.map(|p| &p[..n]));
         let zero = _mm512_setzero_si512();
         let last = _mm512_set1_epi32(15);
         let mut carry = zero;
-        let blocks = n / 16;
-        for b in 0..blocks {
-            // SAFETY: 16·b + 16 ≤ n ≤ both lengths.
-            let bytes = unsafe { _mm_loadu_si128(src.as_ptr().add(16 * b).cast()) };
-            let mut v = _mm512_cvtepu8_epi32(bytes);
+        let mut x = 0;
+        while x + 16 <= n {
+            // SAFETY (loads and the store): x + 16 ≤ n = every slice's length.
+            let mut v = _mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(src.as_ptr().add(x).cast()) });
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<15>(v, zero));
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<14>(v, zero));
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<12>(v, zero));
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<8>(v, zero));
-            v = _mm512_add_epi32(v, carry);
-            unsafe { _mm512_storeu_si512(dst.as_mut_ptr().add(16 * b).cast(), v) };
-            carry = _mm512_permutexvar_epi32(last, v);
+            let mut f = _mm512_cvtepi32_ps(_mm512_add_epi32(v, carry));
+            carry = _mm512_add_epi32(carry, _mm512_permutexvar_epi32(last, v));
+            if let Some(prev) = prev {
+                f = _mm512_add_ps(unsafe { _mm512_loadu_ps(prev.as_ptr().add(x)) }, f);
+            }
+            unsafe { _mm512_storeu_ps(dst.as_mut_ptr().add(x), f) };
+            x += 16;
         }
         let mut total = _mm_cvtsi128_si32(_mm512_castsi512_si128(carry)) as u32;
-        for i in blocks * 16..n {
+        for i in x..n {
             total += src[i] as u32;
-            dst[i] = total;
+            dst[i] = match prev {
+                Some(prev) => prev[i] + total as f32,
+                None => total as f32,
+            };
         }
-        total
+    }
+
+    /// [`bgr_row_to_gray`] with AVX-512, 16 pixels (48 bytes) a step: a masked load, a dword
+    /// permute that gives each 128-bit lane 4 pixels plus a dword of ones, two byte shuffles
+    /// into the word pairs (B, G) and (R, 1), and two `vpmaddwd` with (3735, 19235) and
+    /// (9798, 2^14), whose sum is OpenCV's `3735·B + 19235·G + 9798·R + 2^14`.
+    #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq")]
+    #[inline]
+    unsafe fn gray(src: &[u8], dst: &mut [u8]) {
+        use std::arch::x86_64::*;
+        let n = dst.len().min(src.len() / 3);
+        // Lane j: dwords 3j, 3j+1, 3j+2 of the load (pixels 4j..4j+4), then dword 16 (ones).
+        let idx = _mm512_setr_epi32(0, 1, 2, 16, 3, 4, 5, 16, 6, 7, 8, 16, 9, 10, 11, 16);
+        let ones = _mm512_set1_epi8(1);
+        // Per lane, pixel k at bytes 3k..3k+3; 0x80 gives a zero byte, 12 a byte of the ones.
+        let (z, o) = (-128i8, 12i8);
+        #[rustfmt::skip]
+        let bg_ctl = _mm512_broadcast_i32x4(_mm_setr_epi8(0, z, 1, z, 3, z, 4, z, 6, z, 7, z, 9, z, 10, z));
+        #[rustfmt::skip]
+        let r1_ctl = _mm512_broadcast_i32x4(_mm_setr_epi8(2, z, o, z, 5, z, o, z, 8, z, o, z, 11, z, o, z));
+        let bg_w = _mm512_set1_epi32(3735 | 19235 << 16);
+        let r1_w = _mm512_set1_epi32(9798 | 1 << 30);
+        let mut x = 0;
+        while x + 16 <= n {
+            // SAFETY: the 48 bytes of pixels x..x+16 are inside `src` (3·(x + 16) ≤ src.len());
+            // the other 16 bytes are masked off (not read).
+            let v = unsafe { _mm512_maskz_loadu_epi8(0x0000_FFFF_FFFF_FFFF, src.as_ptr().add(3 * x).cast()) };
+            let v = _mm512_permutex2var_epi32(v, idx, ones);
+            let bg = _mm512_madd_epi16(_mm512_shuffle_epi8(v, bg_ctl), bg_w);
+            let r1 = _mm512_madd_epi16(_mm512_shuffle_epi8(v, r1_ctl), r1_w);
+            let g = _mm512_srli_epi32::<15>(_mm512_add_epi32(bg, r1));
+            // SAFETY: x + 16 ≤ n ≤ dst.len().
+            unsafe { _mm_storeu_si128(dst.as_mut_ptr().add(x).cast(), _mm512_cvtepi32_epi8(g)) };
+            x += 16;
+        }
+        bgr_row_to_gray(&src[3 * x..3 * n], &mut dst[x..n]);
     }
 }
 
-/// AVX2: two 8-lane registers per block.
+/// AVX2 (with FMA): the AVX-512 kernel's method on 8-lane registers, 16 pixels a step.
 #[cfg(target_arch = "x86_64")]
 struct Avx2Kernel;
 
 #[cfg(target_arch = "x86_64")]
 impl BlockKernel for Avx2Kernel {
-    #[target_feature(enable = "avx2")]
+    const RECIPROCALS: bool = true;
+
+    /// As [`Avx512Kernel`]'s: the exact FMA quotient, the integer tail in 16-bit lanes for two
+    /// 8-lane halves at once, and the exact 8-lane code for a step with some |t| > 255 and
+    /// for the last, partial step.
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
-    unsafe fn block(
-        rows: &[[&[f32]; 2]; 6],
-        dens: &[&[f32]; 6],
-        centre: &[f32],
-        x0: usize,
-        on: &mut [i32; LANES],
-        off: &mut [i32; LANES],
-    ) {
+    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
         use std::arch::x86_64::*;
-        for half in 0..2 {
-            let xo = x0 + 8 * half;
-            // SAFETY (every load): the caller guarantees x0 + 16 ≤ every slice's length.
-            macro_rules! ld {
-                ($s:expr) => {
-                    unsafe { _mm256_loadu_ps($s.as_ptr().add(xo)) }
-                };
-            }
-            let c = ld!(centre);
-            let zero = _mm256_setzero_si256();
-            let low_byte = _mm256_set1_epi32(0xFF);
-            let (mut acc_on, mut acc_all) = (zero, zero);
-            macro_rules! at {
-                ($row:expr, $off:expr) => {
-                    unsafe { _mm256_loadu_ps($row.as_ptr().add(PAD + 1 + xo).offset($off)) }
-                };
-            }
-            for (si, &n) in SURROUND_HALF_SIZES.iter().enumerate() {
-                let [top, bottom] = rows[si];
-                let n = n as isize;
-                let s = _mm256_sub_ps(_mm256_sub_ps(_mm256_add_ps(at!(bottom, n), at!(top, -n)), at!(bottom, -n)), at!(top, n));
-                let mean = _mm256_div_ps(_mm256_sub_ps(s, c), ld!(dens[si]));
-                let t = _mm256_cvttps_epi32(_mm256_sub_ps(c, mean));
-                let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
-                acc_all = _mm256_add_epi32(acc_all, a);
-                acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
-            }
-            // SAFETY: `on` and `off` are 16 i32 each and 8·half + 8 ≤ 16.
-            unsafe {
-                _mm256_storeu_si256(on.as_mut_ptr().add(8 * half).cast(), acc_on);
-                _mm256_storeu_si256(off.as_mut_ptr().add(8 * half).cast(), _mm256_sub_epi32(acc_all, acc_on));
-            }
+        let w = out.len();
+        let zero = _mm256_setzero_si256();
+        let low_byte = _mm256_set1_epi32(0xFF);
+        let high_bits = _mm256_set1_epi16(0xFF00u16 as i16);
+        let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let (mut max_on, mut max_off) = (zero, zero);
+        let (mut max_on16, mut max_off16) = (zero, zero);
+        // SAFETY (every load in this function): the caller guarantees x + 8 ≤ wl ≤ every
+        // slice's length for every step start x below.
+        macro_rules! centre {
+            ($x:expr) => {
+                _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(unsafe { _mm_loadl_epi64(centre.as_ptr().add($x).cast()) }))
+            };
         }
+        macro_rules! response {
+            ($si:expr, $x:expr, $c:expr) => {{
+                let [top, bottom] = rows[$si];
+                let n = SURROUND_HALF_SIZES[$si] as isize;
+                let (top, bottom) = unsafe { (top.as_ptr().add(PAD + 1 + $x), bottom.as_ptr().add(PAD + 1 + $x)) };
+                let s = unsafe {
+                    _mm256_sub_ps(
+                        _mm256_sub_ps(
+                            _mm256_add_ps(_mm256_loadu_ps(bottom.offset(n)), _mm256_loadu_ps(top.offset(-n))),
+                            _mm256_loadu_ps(bottom.offset(-n)),
+                        ),
+                        _mm256_loadu_ps(top.offset(n)),
+                    )
+                };
+                let num = _mm256_sub_ps(s, $c);
+                let y = unsafe { _mm256_loadu_ps(recips[$si].as_ptr().add($x)) };
+                let q0 = _mm256_mul_ps(num, y);
+                let den = unsafe { _mm256_loadu_ps(dens[$si].as_ptr().add($x)) };
+                let mean = _mm256_fmadd_ps(_mm256_fnmadd_ps(q0, den, num), y, q0);
+                _mm256_cvttps_epi32(_mm256_sub_ps($c, mean))
+            }};
+        }
+        macro_rules! step8 {
+            ($x:expr) => {{
+                let x: usize = $x;
+                let c = centre!(x);
+                let (mut acc_on, mut acc_all) = (zero, zero);
+                for si in 0..6 {
+                    let t = response!(si, x, c);
+                    let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
+                    acc_all = _mm256_add_epi32(acc_all, a);
+                    acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
+                }
+                let acc_off = _mm256_sub_epi32(acc_all, acc_on);
+                let packed = _mm256_or_si256(acc_on, _mm256_slli_epi32::<16>(acc_off));
+                // Lanes past W (the last block's padding) are neither stored nor counted.
+                let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32((w - x).min(8) as i32), lane);
+                max_on = _mm256_max_epi32(max_on, _mm256_and_si256(acc_on, valid));
+                max_off = _mm256_max_epi32(max_off, _mm256_and_si256(acc_off, valid));
+                // SAFETY: the lanes stored are inside `out` (x + lane < w).
+                unsafe { _mm256_maskstore_epi32(out.as_mut_ptr().add(x).cast(), valid, packed) };
+            }};
+        }
+        let mut x0 = 0;
+        while x0 + 16 <= w {
+            let (c0, c1) = (centre!(x0), centre!(x0 + 8));
+            let (mut sum_abs, mut sum_t, mut seen) = (zero, zero, zero);
+            for si in 0..6 {
+                // Saturating, interleaved per 128-bit lane: [x0+0..4, x0+8..12, x0+4..8, …].
+                let t = _mm256_packs_epi32(response!(si, x0, c0), response!(si, x0 + 8, c1));
+                let a = _mm256_abs_epi16(t);
+                sum_abs = _mm256_add_epi16(sum_abs, a);
+                sum_t = _mm256_add_epi16(sum_t, t);
+                seen = _mm256_or_si256(seen, a);
+            }
+            if _mm256_testz_si256(seen, high_bits) == 0 {
+                step8!(x0);
+                step8!(x0 + 8);
+            } else {
+                let on = _mm256_srli_epi16::<1>(_mm256_add_epi16(sum_abs, sum_t));
+                let off = _mm256_srli_epi16::<1>(_mm256_sub_epi16(sum_abs, sum_t));
+                max_on16 = _mm256_max_epi16(max_on16, on);
+                max_off16 = _mm256_max_epi16(max_off16, off);
+                // SAFETY: x0 + 16 ≤ w = out.len().
+                unsafe {
+                    _mm256_storeu_si256(out.as_mut_ptr().add(x0).cast(), _mm256_unpacklo_epi16(on, off));
+                    _mm256_storeu_si256(out.as_mut_ptr().add(x0 + 8).cast(), _mm256_unpackhi_epi16(on, off));
+                }
+            }
+            x0 += 16;
+        }
+        while x0 < w {
+            step8!(x0);
+            x0 += 8;
+        }
+        let (mut l_on, mut l_off, mut l_on16, mut l_off16) = ([0i32; 8], [0i32; 8], [0u16; 16], [0u16; 16]);
+        // SAFETY: 32 bytes each.
+        unsafe {
+            _mm256_storeu_si256(l_on.as_mut_ptr().cast(), max_on);
+            _mm256_storeu_si256(l_off.as_mut_ptr().cast(), max_off);
+            _mm256_storeu_si256(l_on16.as_mut_ptr().cast(), max_on16);
+            _mm256_storeu_si256(l_off16.as_mut_ptr().cast(), max_off16);
+        }
+        // Sums of six u8 values: ≤ 1530.
+        let on = l_on.into_iter().fold(0, i32::max).max(l_on16.into_iter().fold(0, u16::max) as i32);
+        let off = l_off.into_iter().fold(0, i32::max).max(l_off16.into_iter().fold(0, u16::max) as i32);
+        (on as u16, off as u16)
     }
 }
 
 /// Row length of the padded integral image: PAD zeros, W+1 values, PAD + LANES copies of the
-/// row total (the extra LANES cover the last, partly outside, block of stage 3).
+/// row total (the extra LANES cover the last, partly outside, block of stage 3), and more
+/// copies up to a multiple of 16 floats, so that every row starts on a 64-byte boundary.
 #[inline(always)]
 fn integral_stride(w: usize) -> usize {
-    PAD + (w + 1) + PAD + LANES
+    (PAD + (w + 1) + PAD + LANES).div_ceil(16) * 16
+}
+
+/// `n` elements of `v` starting at a 64-byte boundary (grows `v` by up to 15 spare elements).
+fn aligned_f32(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if v.len() < n + 15 {
+        v.resize(n + 15, 0.0);
+    }
+    let skip = v.as_ptr().align_offset(64).min(15);
+    &mut v[skip..skip + n]
 }
 
 /// The normalisation of steps 5–7.
@@ -986,24 +1255,25 @@ impl FinalLuts {
         Self { max_on, max_off, mx, out }
     }
 
+    /// Replaces every packed `on | off << 16` (stage 3's output, as f32 bits) by its map value.
     #[inline(always)]
-    fn apply(&self, on: &[u16], off: &[u16], out: &mut [f32]) {
-        let n = out.len();
-        let (on, off) = (&on[..n], &off[..n]);
+    fn apply(&self, out: &mut [f32]) {
         if self.mx == 0 {
             out.fill(0.0);
             return;
         }
         let (k_on, k_off) = (channel_scale(self.max_on), channel_scale(self.max_off));
+        let sum = |v: f32| {
+            let p = v.to_bits();
+            scaled(k_on, (p & 0xFFFF) as u16) + scaled(k_off, (p >> 16) as u16)
+        };
         if self.mx == 255 {
-            for i in 0..n {
-                let s = scaled(k_on, on[i]) + scaled(k_off, off[i]);
-                out[i] = to_output((s & 0xFF) as u8);
+            for v in out.iter_mut() {
+                *v = to_output((sum(*v) & 0xFF) as u8);
             }
         } else {
-            for i in 0..n {
-                let s = scaled(k_on, on[i]) + scaled(k_off, off[i]);
-                out[i] = self.out[(s & 511) as usize];
+            for v in out.iter_mut() {
+                *v = self.out[(sum(*v) & 511) as usize];
             }
         }
     }
@@ -1098,21 +1368,20 @@ mod dispatch {
                     w: usize,
                     y0: usize,
                     y1: usize,
-                    on: &mut [u16],
-                    off: &mut [u16],
+                    out: &mut [f32],
                 ) -> (u16, u16) {
-                    scales_band_generic::<$kernel>(gray, integral, h, w, y0, y1, on, off)
+                    scales_band_generic::<$kernel>(gray, integral, h, w, y0, y1, out)
                 }
 
                 #[target_feature(enable = $features)]
-                pub(in super::super) fn finalize(luts: &FinalLuts, on: &[u16], off: &[u16], out: &mut [f32]) {
-                    luts.apply(on, off, out)
+                pub(in super::super) fn finalize(luts: &FinalLuts, out: &mut [f32]) {
+                    luts.apply(out)
                 }
             }
         };
     }
     isa_module!(avx2, "avx2", Avx2Kernel);
-    isa_module!(avx512, "avx2,avx512f,avx512bw,avx512vl,avx512dq", Avx512Kernel);
+    isa_module!(avx512, "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq", Avx512Kernel);
 
     pub(super) fn smooth_band(
         isa: Isa,
@@ -1144,14 +1413,14 @@ mod dispatch {
         }
     }
 
-    pub(super) fn finalize(isa: Isa, luts: &FinalLuts, on: &[u16], off: &[u16], out: &mut [f32]) {
+    pub(super) fn finalize(isa: Isa, luts: &FinalLuts, out: &mut [f32]) {
         match isa {
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { avx512::finalize(luts, on, off, out) },
+            Isa::Avx512 => unsafe { avx512::finalize(luts, out) },
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { avx2::finalize(luts, on, off, out) },
-            _ => luts.apply(on, off, out),
+            Isa::Avx2 => unsafe { avx2::finalize(luts, out) },
+            _ => luts.apply(out),
         }
     }
 
@@ -1164,16 +1433,15 @@ mod dispatch {
         w: usize,
         y0: usize,
         y1: usize,
-        on: &mut [u16],
-        off: &mut [u16],
+        out: &mut [f32],
     ) -> (u16, u16) {
         match isa {
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { avx512::scales_band(gray, integral, h, w, y0, y1, on, off) },
+            Isa::Avx512 => unsafe { avx512::scales_band(gray, integral, h, w, y0, y1, out) },
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => unsafe { avx2::scales_band(gray, integral, h, w, y0, y1, on, off) },
-            _ => scales_band_generic::<PortableKernel>(gray, integral, h, w, y0, y1, on, off),
+            Isa::Avx2 => unsafe { avx2::scales_band(gray, integral, h, w, y0, y1, out) },
+            _ => scales_band_generic::<PortableKernel>(gray, integral, h, w, y0, y1, out),
         }
     }
 }
@@ -1285,6 +1553,123 @@ mod tests {
                         assert!(got == want, "{h}x{w}x{ch} {isa:?} threads={threads}");
                     }
                 }
+            }
+        }
+    }
+
+    /// Every denominator stage 4 can meet (1 ≤ b < 225²), each with numerators of every
+    /// magnitude: random integers up to 2²⁴ (stage 4's numerators are integers below that),
+    /// random floats, and the hardest ones, a/b within a few ulps of a rounding boundary.
+    #[test]
+    fn exact_quotient_equals_division() {
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        let mut checked = 0u64;
+        for b in 1..225u32 * 225 {
+            let bf = b as f32;
+            let y = 1.0 / bf;
+            let mut check = |a: f32| {
+                assert_eq!(exact_quotient_f32(a, bf, y).to_bits(), (a / bf).to_bits(), "a={a:e} b={b}");
+                assert_eq!(exact_quotient_f32(-a, bf, y).to_bits(), (-a / bf).to_bits(), "a={:e} b={b}", -a);
+                checked += 1;
+            };
+            assert_eq!(exact_quotient_f32(0.0, bf, y).to_bits(), 0);
+            for _ in 0..8 {
+                check((next() % (1 << 24)) as f32);
+                check(f32::from_bits((next() % 0x7E00_0000) as u32 + 0x0100_0000));
+                // A midpoint M between two neighbouring floats (a quotient in [1, 2^24)), and the
+                // float numerators nearest to b·M.
+                let m = f64::from_bits(((next() % (24 << 52)) + (1023 << 52)) & !((1 << 28) - 1) | (1 << 28));
+                let near = (m * b as f64) as f32;
+                for k in -2i32..=2 {
+                    check(f32::from_bits((near.to_bits() as i32 + k) as u32));
+                }
+            }
+        }
+        assert!(checked > 2_000_000);
+    }
+
+    /// The vector row kernels against the portable one on integral rows that are partly
+    /// garbage: responses of any size (|t| > 255, saturating the 16-bit tail, NaN), so both the
+    /// fast steps and the exact fallback run, in every mix, and the partial last step.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn row_kernels_agree_on_arbitrary_integrals() {
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            s
+        };
+        for (case, &w) in [1usize, 15, 16, 31, 32, 33, 70, 100, 129].iter().cycle().take(60).enumerate() {
+            let wl = w.div_ceil(LANES) * LANES;
+            let stride = integral_stride(w);
+            // The integral of a random 240-row image (so |t| ≤ 255) and the true denominators
+            // at row 120 (inside for every n), then garbage in some entries: none in the first
+            // cases, up to 1 in 4 later.
+            let garbage = [0u64, 0, 64, 16, 4][case % 5];
+            let h = 240;
+            let mut integ = vec![vec![0.0f32; stride]; h + 1];
+            for y in 0..h {
+                let mut acc = 0u32;
+                for x in 0..stride - PAD - 1 {
+                    if x < w {
+                        acc += (next() % 256) as u32;
+                    }
+                    integ[y + 1][PAD + 1 + x] = integ[y][PAD + 1 + x] + acc as f32;
+                }
+            }
+            let mut rows_store: Vec<Vec<f32>> = Vec::new();
+            let mut dens_store: Vec<Vec<f32>> = Vec::new();
+            for &n in &SURROUND_HALF_SIZES {
+                rows_store.push(integ[121 - n].clone());
+                rows_store.push(integ[121 + n].clone());
+                dens_store.push(
+                    (0..wl)
+                        .map(|x| if x < w { (((x + n + 1).min(w) - (x + 1).saturating_sub(n)) * 2 * n) as f32 - 1.0 } else { 1.0 })
+                        .collect(),
+                );
+            }
+            for row in rows_store.iter_mut() {
+                for v in row.iter_mut() {
+                    if garbage > 0 && next() % garbage == 0 {
+                        *v = match next() % 4 {
+                            0 => f32::NAN,
+                            1 => -((next() % (1 << 30)) as f32),
+                            _ => (next() % (1 << 26)) as f32,
+                        };
+                    }
+                }
+            }
+            let rows: [[&[f32]; 2]; 6] = std::array::from_fn(|si| [&rows_store[2 * si][..], &rows_store[2 * si + 1][..]]);
+            let recips_store: Vec<Vec<f32>> = dens_store.iter().map(|d| d.iter().map(|&d| 1.0 / d).collect()).collect();
+            let dens: [&[f32]; 6] = std::array::from_fn(|si| &dens_store[si][..]);
+            let recips: [&[f32]; 6] = std::array::from_fn(|si| &recips_store[si][..]);
+            let centre: Vec<u8> = (0..wl).map(|x| if x < w { (integ[121][PAD + 1 + x] - integ[120][PAD + 1 + x] - if x > 0 { integ[121][PAD + x] - integ[120][PAD + x] } else { 0.0 }) as u8 } else { 0 }).collect();
+            let mut want = vec![0.0f32; w];
+            // SAFETY: all slices have the lengths `row` requires (wl, stride ≥ PAD + 1 + wl + PAD).
+            let want_max = unsafe { PortableKernel::row(&rows, &dens, &recips, &centre, &mut want) };
+            type RowFn = unsafe fn(&[[&[f32]; 2]; 6], &[&[f32]; 6], &[&[f32]; 6], &[u8], &mut [f32]) -> (u16, u16);
+            let mut kernels: Vec<(&str, RowFn)> = Vec::new();
+            if Isa::Avx2.is_available() {
+                kernels.push(("avx2", Avx2Kernel::row));
+            }
+            if Isa::Avx512.is_available() {
+                kernels.push(("avx512", Avx512Kernel::row));
+            }
+            for (name, row) in kernels {
+                let mut got = vec![0.0f32; w];
+                // SAFETY: as above, and the CPU supports the kernel (checked).
+                let got_max = unsafe { row(&rows, &dens, &recips, &centre, &mut got) };
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "{name} w={w} garbage 1/{garbage}");
+                assert_eq!(got_max, want_max, "{name} w={w} garbage 1/{garbage}");
             }
         }
     }
