@@ -755,6 +755,10 @@ impl Solver {
             let v = order[t];
             self.last[v] = order[t + self.succ[v] - 1];
         }
+        // The pivot's path and stem buffers: written by index, never longer than the node count.
+        for v in [&mut self.path_a, &mut self.path_b, &mut self.stack] {
+            v.resize(nodes, 0);
+        }
         true
     }
 
@@ -815,43 +819,72 @@ impl Solver {
     fn pivot(&mut self, i: usize, j: usize, bland: bool) -> f64 {
         let (m, n) = (self.m, self.n);
         let (mut a, mut b) = (i, m + j);
-        self.path_a.clear();
-        self.path_b.clear();
+        // The paths live in buffers of `nodes` entries (sized by `build_tree`; a path never
+        // repeats a node), written by index: no capacity checks in the climb.
+        let (pa, pb) = (&mut self.path_a[..], &mut self.path_b[..]);
+        let (mut la, mut lb) = (0, 0);
         while a != b {
             // A node's ancestors have strictly larger subtrees, so the smaller one is not the join.
             if at(&self.succ, a) < at(&self.succ, b) {
-                self.path_a.push(a);
+                *at_mut(pa, la) = a;
+                la += 1;
                 a = at(&self.parent, a);
             } else {
-                self.path_b.push(b);
+                *at_mut(pb, lb) = b;
+                lb += 1;
                 b = at(&self.parent, b);
             }
         }
         // Cells at even positions from either end lose flow; the minimum of them blocks.
         let mut theta = f64::INFINITY;
         let mut u_out = NONE;
-        let mut leave_key = NONE;
         let mut leave_on_a = false;
-        for (side, path) in [&self.path_a, &self.path_b].into_iter().enumerate() {
-            for &v in path.iter().step_by(2) {
-                let k = at(&self.pedge, v);
-                let f = at(&self.e_flow, k);
-                let key = at(&self.e_row, k) * n + at(&self.e_col, k);
-                if f < theta || (bland && f == theta && key < leave_key) {
+        if bland {
+            // Ties broken by the lowest cell index (Bland's rule).
+            let mut leave_key = NONE;
+            for (side, path) in [&pa[..la], &pb[..lb]].into_iter().enumerate() {
+                for &v in path.iter().step_by(2) {
+                    let k = at(&self.pedge, v);
+                    let f = at(&self.e_flow, k);
+                    let key = at(&self.e_row, k) * n + at(&self.e_col, k);
+                    if f < theta || (f == theta && key < leave_key) {
+                        theta = f;
+                        u_out = v;
+                        leave_key = key;
+                        leave_on_a = side == 0;
+                    }
+                }
+            }
+        } else {
+            for t in (0..la).step_by(2) {
+                let v = at(pa, t);
+                let f = at(&self.e_flow, at(&self.pedge, v));
+                if f < theta {
                     theta = f;
                     u_out = v;
-                    leave_key = key;
-                    leave_on_a = side == 0;
+                    leave_on_a = true;
+                }
+            }
+            for t in (0..lb).step_by(2) {
+                let v = at(pb, t);
+                let f = at(&self.e_flow, at(&self.pedge, v));
+                if f < theta {
+                    theta = f;
+                    u_out = v;
+                    leave_on_a = false;
                 }
             }
         }
-        for path in [&self.path_a, &self.path_b] {
-            for (t, &v) in path.iter().enumerate() {
-                let k = at(&self.pedge, v);
-                if t % 2 == 0 {
-                    *at_mut(&mut self.e_flow, k) = (at(&self.e_flow, k) - theta).max(0.0);
-                } else {
-                    *at_mut(&mut self.e_flow, k) += theta;
+        if theta > 0.0 {
+            for path in [&pa[..la], &pb[..lb]] {
+                for (t, &v) in path.iter().enumerate() {
+                    let k = at(&self.pedge, v);
+                    let f = at_mut(&mut self.e_flow, k);
+                    if t % 2 == 0 {
+                        *f = (*f - theta).max(0.0);
+                    } else {
+                        *f += theta;
+                    }
                 }
             }
         }
@@ -928,29 +961,29 @@ impl Solver {
         // 2. Re-root S at q. Stem x0 = q, x1 = parent(x0), ..., xk = u_out. New preorder of S:
         //    seg(x0), then for each i ≥ 1 the part of seg(x_i) before seg(x_{i−1}) and the part
         //    after it. Read everything first (the relinking overwrites thread entries).
-        let stem = &mut self.stack;
-        stem.clear();
+        // Buffers of `nodes` entries (sized by `build_tree`; the stem is a path), written by index.
+        let stem = &mut self.stack[..];
+        let mut len = 0;
         let mut x = q;
         loop {
-            stem.push(x);
+            *at_mut(stem, len) = x;
+            len += 1;
             if x == u_out {
                 break;
             }
             x = at(&self.parent, x);
         }
-        let k = stem.len() - 1;
-        let (a_ends, b_starts) = (&mut self.path_a, &mut self.path_b);
-        a_ends.clear();
-        b_starts.clear();
+        let k = len - 1;
+        let (a_ends, b_starts) = (&mut self.path_a[..], &mut self.path_b[..]);
         for t in 1..=k {
-            let prev = stem[t - 1];
-            a_ends.push(at(&self.rev_thread, prev));
-            b_starts.push(at(&self.thread, at(&self.last, prev)));
+            let prev = at(stem, t - 1);
+            *at_mut(a_ends, t - 1) = at(&self.rev_thread, prev);
+            *at_mut(b_starts, t - 1) = at(&self.thread, at(&self.last, prev));
         }
         let mut tail = at(&self.last, q); // end of the new sequence so far
         for t in 1..=k {
-            let (xi, prev) = (stem[t], stem[t - 1]);
-            let (a_end, b_start) = (a_ends[t - 1], b_starts[t - 1]);
+            let (xi, prev) = (at(stem, t), at(stem, t - 1));
+            let (a_end, b_start) = (at(a_ends, t - 1), at(b_starts, t - 1));
             let (prev_last, xi_last) = (at(&self.last, prev), at(&self.last, xi));
             // Piece A: xi .. a_end (starts at xi itself).
             *at_mut(&mut self.thread, tail) = xi;
@@ -967,7 +1000,8 @@ impl Solver {
         let mut prev_succ_old = 0;
         let mut prev_pedge_old = edge;
         let mut prev_node = p;
-        for &x in &stem[..=k] {
+        for t in 0..=k {
+            let x = at(stem, t);
             let (s_old, pe_old) = (at(&self.succ, x), at(&self.pedge, x));
             *at_mut(&mut self.succ, x) = size_s - prev_succ_old;
             *at_mut(&mut self.last, x) = tail;
