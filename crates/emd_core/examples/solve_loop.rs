@@ -38,13 +38,18 @@ fn main() {
     };
     let mut s = Solver::with_initial_basis(basis);
     let (mut total, mut iters) = (0.0, 0);
-    let t0 = std::time::Instant::now();
+    // Each repeat (all pairs once) is timed on its own: on a shared machine the minimum and the
+    // median over repeats are steadier than the mean.
+    let mut per_rep = Vec::with_capacity(reps);
     for _ in 0..reps {
+        let t0 = std::time::Instant::now();
         for ((pa, wa), (pb, wb)) in &pairs {
             total += s.emd(wa, wb, Ground::Points { a: pa, b: pb, dim }).unwrap();
             iters += s.iterations();
         }
+        per_rep.push(t0.elapsed().as_secs_f64() / pairs.len() as f64 * 1e6);
     }
-    let per = t0.elapsed().as_secs_f64() / (reps * pairs.len()) as f64;
-    println!("{kind} n={n}: {:.3} us/solve, {:.1} pivots/solve, checksum {total:.12}", per * 1e6, iters as f64 / (reps * pairs.len()) as f64);
+    per_rep.sort_by(f64::total_cmp);
+    let (min, med) = (per_rep[0], per_rep[per_rep.len() / 2]);
+    println!("{kind} n={n}: {med:.3} us/solve (median of {reps} repeats; min {min:.3}), {:.1} pivots/solve, checksum {total:.12}", iters as f64 / (reps * pairs.len()) as f64);
 }

@@ -144,6 +144,8 @@ pub struct Solver {
     succ: Vec<usize>,
     last: Vec<usize>,
     pot: Vec<f64>,
+    // Sign bit of the potential shift per node: 0 for rows, 1 << 63 for columns.
+    sign_bit: Vec<u64>,
     adjl: Vec<Vec<usize>>,
     stack: Vec<usize>,
     path_a: Vec<usize>,
@@ -160,6 +162,9 @@ pub struct Solver {
     cpen: Vec<f64>,
     cost_t: Vec<f64>,
     price_row: usize,
+    // Pricing kernel of the current solve, and a test-only override of the detected one.
+    isa: Isa,
+    isa_override: Option<Isa>,
     // Rows per pricing block: about sqrt(m·n) cells (set once per solve).
     rows_per_block: usize,
     staircase: bool,
@@ -185,6 +190,77 @@ fn at_mut<T>(s: &mut [T], i: usize) -> &mut T {
     debug_assert!(i < s.len(), "index {i} out of bounds ({})", s.len());
     // SAFETY: as for `at`.
     unsafe { s.get_unchecked_mut(i) }
+}
+
+/// Pairwise minimum of the lanes (plain comparisons: the values are finite).
+#[inline(always)]
+fn lanes_min<const L: usize>(lanes: &[f64; L]) -> f64 {
+    let mut w = *lanes;
+    let mut k = L;
+    while k > 1 {
+        k /= 2;
+        for l in 0..k {
+            w[l] = if w[l + k] < w[l] { w[l + k] } else { w[l] };
+        }
+    }
+    w[0]
+}
+
+/// Vector instruction set of the pricing kernel, detected once per process.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    #[default]
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Isa {
+    /// Eight f64 lanes per vector (AVX-512).
+    fn is_wide(self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            self == Isa::Avx512
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    }
+
+    fn detect() -> Isa {
+        static ISA: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *ISA.get_or_init(|| {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    return Isa::Avx512;
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    return Isa::Avx2;
+                }
+            }
+            Isa::Portable
+        })
+    }
+
+    /// Every kernel this CPU can run (for tests comparing them).
+    #[cfg(test)]
+    fn runnable() -> Vec<Isa> {
+        let mut v = vec![Isa::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                v.push(Isa::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                v.push(Isa::Avx512);
+            }
+        }
+        v
+    }
 }
 
 /// Outcome of the balance of the filtered masses.
@@ -759,6 +835,9 @@ impl Solver {
         for v in [&mut self.path_a, &mut self.path_b, &mut self.stack] {
             v.resize(nodes, 0);
         }
+        self.sign_bit.clear();
+        self.sign_bit.resize(m, 0);
+        self.sign_bit.resize(nodes, 1 << 63);
         true
     }
 
@@ -825,15 +904,16 @@ impl Solver {
         let (mut la, mut lb) = (0, 0);
         while a != b {
             // A node's ancestors have strictly larger subtrees, so the smaller one is not the join.
-            if at(&self.succ, a) < at(&self.succ, b) {
-                *at_mut(pa, la) = a;
-                la += 1;
-                a = at(&self.parent, a);
-            } else {
-                *at_mut(pb, lb) = b;
-                lb += 1;
-                b = at(&self.parent, b);
-            }
+            // Branch-free step (the side is data-dependent and mispredicts as a branch): both
+            // ends are written, only the climbing side's length and node advance.
+            let up_a = at(&self.succ, a) < at(&self.succ, b);
+            *at_mut(pa, la) = a;
+            *at_mut(pb, lb) = b;
+            let (pa_a, pa_b) = (at(&self.parent, a), at(&self.parent, b));
+            la += up_a as usize;
+            lb += !up_a as usize;
+            a = std::hint::select_unpredictable(up_a, pa_a, a);
+            b = std::hint::select_unpredictable(up_a, b, pa_b);
         }
         // Cells at even positions from either end lose flow; the minimum of them blocks.
         let mut theta = f64::INFINITY;
@@ -905,7 +985,7 @@ impl Solver {
         // Potentials are fixed only up to that shift, so shift whichever side is smaller: S
         // (its preorder segment q..last[q]) or the rest of the tree by −δ (the remaining arc of
         // the cyclic thread); reduced costs are the same either way.
-        let (thread, pot) = (&self.thread[..], &mut self.pot[..]);
+        let (thread, pot, sign_bit) = (&self.thread[..], &mut self.pot[..], &self.sign_bit[..]);
         let nodes = m + n;
         let (mut v, stop, d_row) = if 2 * at(&self.succ, q) <= nodes {
             (q, at(&self.last, q), d_row)
@@ -914,13 +994,16 @@ impl Solver {
         };
         // Bounded by the node count so that even a (never observed) broken thread cannot hang
         // a live loop; the verifying solve would then report the inconsistency.
-        debug_assert!(thread.len() >= nodes && pot.len() >= nodes);
+        debug_assert!(thread.len() >= nodes && pot.len() >= nodes && sign_bit.len() >= nodes);
         for _ in 0..nodes {
             debug_assert!(v < nodes);
             // SAFETY: the thread is a permutation of 0..nodes (built by `build_tree`, kept by
-            // `rehang`; checked after every pivot when verifying), and both slices hold ≥ nodes.
+            // `rehang`; checked after every pivot when verifying), and all slices hold ≥ nodes.
             unsafe {
-                *pot.get_unchecked_mut(v) += if v < m { d_row } else { -d_row };
+                // Sign flip for column nodes by XOR with the node's sign bit from a table (a
+                // row/column test here compiles to a branch that mispredicts).
+                let flip = *sign_bit.get_unchecked(v);
+                *pot.get_unchecked_mut(v) += f64::from_bits(d_row.to_bits() ^ flip);
                 if v == stop {
                     break;
                 }
@@ -1035,9 +1118,46 @@ impl Solver {
         }
     }
 
+    /// Rows per pricing block: about sqrt(m·n) cells, four times that for the AVX-512 kernel,
+    /// which prices a cell for about half the instructions of the others: fewer pivots (205
+    /// instead of 274 on random 2-D 64-point pairs) for the same pricing time.
+    fn rows_per_block_for(isa: Isa, m: usize, n: usize) -> usize {
+        let block_cells = ((m * n) as f64).sqrt().max(16.0) as usize;
+        let factor = if isa.is_wide() { 4 } else { 1 };
+        (factor * block_cells / n).max(1)
+    }
+
     /// Block search for an entering cell: the most negative reduced cost within the first group
     /// of rows (resuming after the last group searched) that contains one below `-tol`.
+    /// Runs the widest vector kernel the CPU has (all of them find the same cell).
     fn price_block(&mut self, tol: f64) -> Option<(usize, usize)> {
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX-512F.
+            Isa::Avx512 => unsafe { self.price_block_avx512(tol) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX2.
+            Isa::Avx2 => unsafe { self.price_block_avx2(tol) },
+            _ => self.price_block_lanes::<4>(tol),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn price_block_avx2(&mut self, tol: f64) -> Option<(usize, usize)> {
+        self.price_block_lanes::<4>(tol)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    unsafe fn price_block_avx512(&mut self, tol: f64) -> Option<(usize, usize)> {
+        self.price_block_lanes::<8>(tol)
+    }
+
+    /// [`Self::price_block`] with `L` independent minimum lanes (one vector register of the
+    /// target ISA), inlined into each ISA's kernel.
+    #[inline(always)]
+    fn price_block_lanes<const L: usize>(&mut self, tol: f64) -> Option<(usize, usize)> {
         let (m, n) = (self.m, self.n);
         let rows_per_block = self.rows_per_block;
         let (us, vs) = self.pot.split_at(m);
@@ -1052,21 +1172,19 @@ impl Solver {
             let row = &cost[i * n..(i + 1) * n];
             // Branch-free row minimum of c_ij − v_j first (vectorisable; u_i is constant along
             // the row, so it is subtracted once); locate it only when it improves.
-            let mut lanes = [f64::INFINITY; 4];
-            let (rc, rv) = (row.chunks_exact(4), vs.chunks_exact(4));
+            let mut lanes = [f64::INFINITY; L];
+            let (rc, rv) = (row.chunks_exact(L), vs.chunks_exact(L));
             let (tc, tv) = (rc.remainder(), rv.remainder());
             // The running minimum is the first operand, so the select maps onto MINPD in place
             // (no register copies per chunk).
-            for (c4, v4) in rc.zip(rv) {
-                for l in 0..4 {
-                    let d = c4[l] - v4[l];
+            for (cl, vl) in rc.zip(rv) {
+                for l in 0..L {
+                    let d = cl[l] - vl[l];
                     lanes[l] = if lanes[l] < d { lanes[l] } else { d };
                 }
             }
             // Plain comparisons (costs and potentials are finite; no NaN handling needed).
-            let m01 = if lanes[1] < lanes[0] { lanes[1] } else { lanes[0] };
-            let m23 = if lanes[3] < lanes[2] { lanes[3] } else { lanes[2] };
-            let mut cmin = if m23 < m01 { m23 } else { m01 };
+            let mut cmin = lanes_min(&lanes);
             for (&c, &v) in tc.iter().zip(tv) {
                 let d = c - v;
                 cmin = if d < cmin { d } else { cmin };
@@ -1075,7 +1193,7 @@ impl Solver {
             if rmin < best {
                 best = rmin;
                 // Locate the minimum (its first column, as a plain scan would): only the lanes
-                // that attain it can hold it, each scanned with stride 4; the remainder last.
+                // that attain it can hold it, each scanned with stride L; the remainder last.
                 let body = row.len() - tc.len();
                 let mut j = NONE;
                 for (l, &lane) in lanes.iter().enumerate() {
@@ -1086,13 +1204,12 @@ impl Solver {
                                 j = t;
                                 break;
                             }
-                            t += 4;
+                            t += L;
                         }
                     }
                 }
                 if j == NONE {
-                    let base = row.len() - tc.len();
-                    j = base + tc.iter().zip(tv).position(|(&c, &v)| c - v == cmin).unwrap_or(0);
+                    j = body + tc.iter().zip(tv).position(|(&c, &v)| c - v == cmin).unwrap_or(0);
                 }
                 cell = Some((i, j));
             }
@@ -1161,8 +1278,8 @@ impl Solver {
         self.iterations = 0;
         self.bland_pivots = 0;
         self.price_row = 0;
-        let block_cells = ((m * n) as f64).sqrt().max(16.0) as usize;
-        self.rows_per_block = (block_cells / n).max(1);
+        self.isa = self.isa_override.unwrap_or_else(Isa::detect);
+        self.rows_per_block = Self::rows_per_block_for(self.isa, m, n);
         // A north-west-corner basis is a staircase: potentials follow in one pass without building
         // the tree, which is only built if the optimality test finds an entering cell.
         let mut tree_ready = false;

@@ -369,6 +369,34 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    /// Every pricing kernel this CPU runs (portable, AVX2, AVX-512; lengths up to 70 leave
+    /// remainders for 4 and 8 lanes) reaches the same optimum with the tree checked after every
+    /// pivot; kernels with the same block size choose the same entering cells (same pivot count).
+    #[test]
+    fn pricing_kernels_agree(
+        (pa, wa) in prop_oneof![sig2d(70), lattice2d(9)],
+        (pb, wb) in prop_oneof![sig2d(70), lattice2d(9)],
+        k in prop_oneof![Just(1.0f64), 0.5f64..2.0],
+    ) {
+        let wb = rescale(&wb, wa.iter().sum::<f64>() * k);
+        let g = pts(&pa, &pb, 2);
+        let mut s = Solver::new().verify_optimality(true);
+        s.isa_override = Some(Isa::Portable);
+        let (d0, it0) = (s.emd(&wa, &wb, g).unwrap(), s.iterations());
+        for isa in Isa::runnable() {
+            s.isa_override = Some(isa);
+            let d = s.emd(&wa, &wb, g).unwrap();
+            prop_assert!(rel(d, d0) < 1e-12, "{:?}: {} vs portable {}", isa, d, d0);
+            if s.rows_per_block == Solver::rows_per_block_for(Isa::Portable, s.m, s.n) {
+                prop_assert_eq!(s.iterations(), it0, "{:?}", isa);
+            }
+        }
+    }
+}
+
 fn lattice2d(max_side: usize) -> impl Strategy<Value = (Vec<f64>, Vec<f64>)> {
     // Integer lattice points with small integer weights: many equal costs and degenerate pivots.
     (1..=max_side, 1..=max_side, prop::collection::vec(0u32..3, 1..64)).prop_map(|(w, h, ws)| {
