@@ -192,6 +192,28 @@ fn at_mut<T>(s: &mut [T], i: usize) -> &mut T {
     unsafe { s.get_unchecked_mut(i) }
 }
 
+/// `min_j row[j] − vs[j]` with `L` independent lanes (one vector register of the target ISA;
+/// the running minimum is the first operand so the select maps onto MINPD in place), plain
+/// comparisons (the values are finite).
+#[inline(always)]
+fn row_min_minus<const L: usize>(row: &[f64], vs: &[f64]) -> f64 {
+    let mut lanes = [f64::INFINITY; L];
+    let (rc, rv) = (row.chunks_exact(L), vs.chunks_exact(L));
+    let (tc, tv) = (rc.remainder(), rv.remainder());
+    for (cl, vl) in rc.zip(rv) {
+        for l in 0..L {
+            let d = cl[l] - vl[l];
+            lanes[l] = if lanes[l] < d { lanes[l] } else { d };
+        }
+    }
+    let mut cmin = lanes_min(&lanes);
+    for (&c, &v) in tc.iter().zip(tv) {
+        let d = c - v;
+        cmin = if d < cmin { d } else { cmin };
+    }
+    cmin
+}
+
 /// Pairwise minimum of the lanes (plain comparisons: the values are finite).
 #[inline(always)]
 fn lanes_min<const L: usize>(lanes: &[f64; L]) -> f64 {
@@ -835,6 +857,9 @@ impl Solver {
         for v in [&mut self.path_a, &mut self.path_b, &mut self.stack] {
             v.resize(nodes, 0);
         }
+        // One scratch slot past the nodes for the re-hang's branch-free links.
+        self.thread.push(NONE);
+        self.rev_thread.push(NONE);
         self.sign_bit.clear();
         self.sign_bit.resize(m, 0);
         self.sign_bit.resize(nodes, 1 << 63);
@@ -851,7 +876,7 @@ impl Solver {
         for _ in 0..nodes {
             order.push(v);
             v = self.thread[v];
-            if self.rev_thread[v] != *order.last().unwrap() {
+            if v >= nodes || self.rev_thread[v] != *order.last().unwrap() {
                 return false;
             }
         }
@@ -936,23 +961,27 @@ impl Solver {
                 }
             }
         } else {
-            for t in (0..la).step_by(2) {
+            // First strict minimum, path a before path b, by selects (the comparisons are
+            // data-dependent and mispredict as branches).
+            let mut t = 0;
+            while t < la {
                 let v = at(pa, t);
                 let f = at(&self.e_flow, at(&self.pedge, v));
-                if f < theta {
-                    theta = f;
-                    u_out = v;
-                    leave_on_a = true;
-                }
+                let better = f < theta;
+                theta = std::hint::select_unpredictable(better, f, theta);
+                u_out = std::hint::select_unpredictable(better, v, u_out);
+                t += 2;
             }
-            for t in (0..lb).step_by(2) {
+            leave_on_a = u_out != NONE;
+            let mut t = 0;
+            while t < lb {
                 let v = at(pb, t);
                 let f = at(&self.e_flow, at(&self.pedge, v));
-                if f < theta {
-                    theta = f;
-                    u_out = v;
-                    leave_on_a = false;
-                }
+                let better = f < theta;
+                theta = std::hint::select_unpredictable(better, f, theta);
+                u_out = std::hint::select_unpredictable(better, v, u_out);
+                leave_on_a &= !better;
+                t += 2;
             }
         }
         if theta > 0.0 {
@@ -1026,15 +1055,14 @@ impl Solver {
         *at_mut(&mut self.rev_thread, after) = before;
         let mut a = at(&self.parent, u_out);
         let mut below_join = true;
+        // The updates are unconditional writes of selected values: which ancestors change is
+        // data-dependent and mispredicts as branches.
         loop {
             below_join &= a != join;
-            if below_join {
-                *at_mut(&mut self.succ, a) -= size_s;
-            }
-            let ends_with_s = at(&self.last, a) == last_old;
-            if ends_with_s {
-                *at_mut(&mut self.last, a) = before;
-            }
+            *at_mut(&mut self.succ, a) -= size_s & (below_join as usize).wrapping_neg();
+            let last_a = at(&self.last, a);
+            let ends_with_s = last_a == last_old;
+            *at_mut(&mut self.last, a) = std::hint::select_unpredictable(ends_with_s, before, last_a);
             // Above the join only the chain of segments that ended with S can change.
             if (!below_join && !ends_with_s) || a == 0 {
                 break;
@@ -1064,6 +1092,7 @@ impl Solver {
             *at_mut(b_starts, t - 1) = at(&self.thread, at(&self.last, prev));
         }
         let mut tail = at(&self.last, q); // end of the new sequence so far
+        let scratch = self.m + self.n;
         for t in 1..=k {
             let (xi, prev) = (at(stem, t), at(stem, t - 1));
             let (a_end, b_start) = (at(a_ends, t - 1), at(b_starts, t - 1));
@@ -1072,12 +1101,13 @@ impl Solver {
             *at_mut(&mut self.thread, tail) = xi;
             *at_mut(&mut self.rev_thread, xi) = tail;
             tail = a_end;
-            // Piece B: b_start .. xi_last, empty when prev's segment ends xi's.
-            if prev_last != xi_last {
-                *at_mut(&mut self.thread, tail) = b_start;
-                *at_mut(&mut self.rev_thread, b_start) = tail;
-                tail = xi_last;
-            }
+            // Piece B: b_start .. xi_last, empty when prev's segment ends xi's. Linked without a
+            // branch: an empty piece writes its links into the scratch slot at index `nodes`.
+            let has_b = prev_last != xi_last;
+            let (from, to) = (std::hint::select_unpredictable(has_b, tail, scratch), std::hint::select_unpredictable(has_b, b_start, scratch));
+            *at_mut(&mut self.thread, from) = b_start;
+            *at_mut(&mut self.rev_thread, to) = tail;
+            tail = std::hint::select_unpredictable(has_b, xi_last, tail);
         }
         // Sizes, subtree ends, parents and parent edges along the stem (old values read first).
         let mut prev_succ_old = 0;
@@ -1104,13 +1134,10 @@ impl Solver {
         let mut below_join = true;
         loop {
             below_join &= a != join;
-            if below_join {
-                *at_mut(&mut self.succ, a) += size_s;
-            }
-            let ends_with_p = at(&self.last, a) == p;
-            if ends_with_p {
-                *at_mut(&mut self.last, a) = tail;
-            }
+            *at_mut(&mut self.succ, a) += size_s & (below_join as usize).wrapping_neg();
+            let last_a = at(&self.last, a);
+            let ends_with_p = last_a == p;
+            *at_mut(&mut self.last, a) = std::hint::select_unpredictable(ends_with_p, tail, last_a);
             if (!below_join && !ends_with_p) || a == 0 {
                 break;
             }
@@ -1163,70 +1190,42 @@ impl Solver {
         let (us, vs) = self.pot.split_at(m);
         let vs = &vs[..n];
         let cost = &self.cost[..m * n];
+        // Per row only its minimum of c_ij − v_j is computed (branch-free and independent of
+        // the other rows, so consecutive rows overlap in the pipeline); the best row of the
+        // block is kept by selects, and its column is located once, after the block.
         let mut best = -tol;
-        let mut cell = None;
+        let mut best_row = NONE;
+        let mut best_cmin = 0.0;
         let mut i = self.price_row % m;
         let mut in_block = 0;
         for _ in 0..m {
-            let u = us[i];
             let row = &cost[i * n..(i + 1) * n];
-            // Branch-free row minimum of c_ij − v_j first (vectorisable; u_i is constant along
-            // the row, so it is subtracted once); locate it only when it improves.
-            let mut lanes = [f64::INFINITY; L];
-            let (rc, rv) = (row.chunks_exact(L), vs.chunks_exact(L));
-            let (tc, tv) = (rc.remainder(), rv.remainder());
-            // The running minimum is the first operand, so the select maps onto MINPD in place
-            // (no register copies per chunk).
-            for (cl, vl) in rc.zip(rv) {
-                for l in 0..L {
-                    let d = cl[l] - vl[l];
-                    lanes[l] = if lanes[l] < d { lanes[l] } else { d };
-                }
-            }
-            // Plain comparisons (costs and potentials are finite; no NaN handling needed).
-            let mut cmin = lanes_min(&lanes);
-            for (&c, &v) in tc.iter().zip(tv) {
-                let d = c - v;
-                cmin = if d < cmin { d } else { cmin };
-            }
-            let rmin = cmin - u;
-            if rmin < best {
-                best = rmin;
-                // Locate the minimum (its first column, as a plain scan would): only the lanes
-                // that attain it can hold it, each scanned with stride L; the remainder last.
-                let body = row.len() - tc.len();
-                let mut j = NONE;
-                for (l, &lane) in lanes.iter().enumerate() {
-                    if lane == cmin {
-                        let mut t = l;
-                        while t < body && t < j {
-                            if row[t] - vs[t] == cmin {
-                                j = t;
-                                break;
-                            }
-                            t += L;
-                        }
-                    }
-                }
-                if j == NONE {
-                    j = body + tc.iter().zip(tv).position(|(&c, &v)| c - v == cmin).unwrap_or(0);
-                }
-                cell = Some((i, j));
-            }
+            let cmin = row_min_minus::<L>(row, vs);
+            let rmin = cmin - us[i];
+            let better = rmin < best;
+            best = std::hint::select_unpredictable(better, rmin, best);
+            best_row = std::hint::select_unpredictable(better, i, best_row);
+            best_cmin = std::hint::select_unpredictable(better, cmin, best_cmin);
             i += 1;
             if i == m {
                 i = 0;
             }
             in_block += 1;
             if in_block == rows_per_block {
-                if cell.is_some() {
+                if best_row != NONE {
                     break;
                 }
                 in_block = 0;
             }
         }
         self.price_row = i;
-        cell
+        if best_row == NONE {
+            return None;
+        }
+        // The first column attaining the row minimum (as a plain scan would choose).
+        let row = &cost[best_row * n..(best_row + 1) * n];
+        let j = row.iter().zip(vs).position(|(&c, &v)| c - v == best_cmin).unwrap_or(0);
+        Some((best_row, j))
     }
 
     /// Bland's rule: the lowest-index cell with a negative reduced cost.
