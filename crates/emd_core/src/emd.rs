@@ -361,6 +361,7 @@ impl Solver {
                 }
             }
         }
+        self.isa = self.isa_override.unwrap_or_else(Isa::detect);
         self.setup(wa, wb, sa, sb, ground);
         self.solve()
     }
@@ -445,42 +446,7 @@ impl Solver {
             self.cost[(m - 1) * n..m * n].fill(0.0);
         }
         match ground {
-            Ground::Points { a, b, dim } => {
-                // Column coordinates gathered coordinate-major (`dim` contiguous runs of `nr`),
-                // so each row is a straight, vectorisable pass per coordinate. The squares are
-                // summed in coordinate order as before, so the costs are bit-identical.
-                let cp = &mut self.col_pos_t;
-                cp.clear();
-                for t in 0..dim {
-                    cp.extend(self.col_orig.iter().map(|&j| b[j * dim + t]));
-                }
-                for (ii, &i) in self.row_orig.iter().enumerate() {
-                    let pa = &a[i * dim..(i + 1) * dim];
-                    let row = &mut self.cost[ii * n..ii * n + nr];
-                    if dim == 1 {
-                        let x = pa[0];
-                        for (c, &y) in row.iter_mut().zip(&cp[..nr]) {
-                            *c = (x - y).abs();
-                        }
-                    } else {
-                        let x = pa[0];
-                        for (c, &y) in row.iter_mut().zip(&cp[..nr]) {
-                            let d = x - y;
-                            *c = d * d;
-                        }
-                        for t in 1..dim {
-                            let x = pa[t];
-                            for (c, &y) in row.iter_mut().zip(&cp[t * nr..(t + 1) * nr]) {
-                                let d = x - y;
-                                *c += d * d;
-                            }
-                        }
-                        for c in row.iter_mut() {
-                            *c = c.sqrt();
-                        }
-                    }
-                }
-            }
+            Ground::Points { a, b, dim } => self.cost_from_points(a, b, dim),
             Ground::Cost(c) => {
                 let n0 = self.n_orig;
                 for (ii, &i) in self.row_orig.iter().enumerate() {
@@ -496,6 +462,71 @@ impl Solver {
             match self.initial_basis {
                 InitialBasis::Vogel => self.init_vogel(),
                 InitialBasis::Auto | InitialBasis::RowMinimum => self.init_row_minimum(),
+            }
+        }
+    }
+
+    /// Euclidean cost matrix of the real rows and columns (the widest vector kernel the CPU
+    /// has; all of them compute the same bits).
+    fn cost_from_points(&mut self, a: &[f64], b: &[f64], dim: usize) {
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX-512F.
+            Isa::Avx512 => unsafe { self.cost_from_points_avx512(a, b, dim) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX2.
+            Isa::Avx2 => unsafe { self.cost_from_points_avx2(a, b, dim) },
+            _ => self.cost_from_points_impl(a, b, dim),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn cost_from_points_avx2(&mut self, a: &[f64], b: &[f64], dim: usize) {
+        self.cost_from_points_impl(a, b, dim)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    unsafe fn cost_from_points_avx512(&mut self, a: &[f64], b: &[f64], dim: usize) {
+        self.cost_from_points_impl(a, b, dim)
+    }
+
+    #[inline(always)]
+    fn cost_from_points_impl(&mut self, a: &[f64], b: &[f64], dim: usize) {
+        let (n, nr) = (self.n, self.col_orig.len());
+        // Column coordinates gathered coordinate-major (`dim` contiguous runs of `nr`),
+        // so each row is a straight, vectorisable pass per coordinate. The squares are
+        // summed in coordinate order as before, so the costs are bit-identical.
+        let cp = &mut self.col_pos_t;
+        cp.clear();
+        for t in 0..dim {
+            cp.extend(self.col_orig.iter().map(|&j| b[j * dim + t]));
+        }
+        for (ii, &i) in self.row_orig.iter().enumerate() {
+            let pa = &a[i * dim..(i + 1) * dim];
+            let row = &mut self.cost[ii * n..ii * n + nr];
+            if dim == 1 {
+                let x = pa[0];
+                for (c, &y) in row.iter_mut().zip(&cp[..nr]) {
+                    *c = (x - y).abs();
+                }
+            } else {
+                let x = pa[0];
+                for (c, &y) in row.iter_mut().zip(&cp[..nr]) {
+                    let d = x - y;
+                    *c = d * d;
+                }
+                for t in 1..dim {
+                    let x = pa[t];
+                    for (c, &y) in row.iter_mut().zip(&cp[t * nr..(t + 1) * nr]) {
+                        let d = x - y;
+                        *c += d * d;
+                    }
+                }
+                for c in row.iter_mut() {
+                    *c = c.sqrt();
+                }
             }
         }
     }
@@ -598,11 +629,37 @@ impl Solver {
     /// A dummy sink column is served last, so that the real columns are filled exactly and the
     /// rounding residue of `Σa − Σb` lands on the dummy (matters for extreme mass ratios).
     fn init_row_minimum(&mut self) {
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX-512F.
+            Isa::Avx512 => unsafe { self.init_row_minimum_avx512() },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX2.
+            Isa::Avx2 => unsafe { self.init_row_minimum_avx2() },
+            _ => self.init_row_minimum_lanes::<4>(),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn init_row_minimum_avx2(&mut self) {
+        self.init_row_minimum_lanes::<4>()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    unsafe fn init_row_minimum_avx512(&mut self) {
+        self.init_row_minimum_lanes::<8>()
+    }
+
+    #[inline(always)]
+    fn init_row_minimum_lanes<const L: usize>(&mut self) {
         self.clear_basis();
         let (m, n) = (self.m, self.n);
         let n_real = n - self.dummy_col as usize;
-        // Retired columns cost +∞ through an additive mask, so the row scan is a branch-free
-        // (vectorisable) minimum; the first active column attaining it is then located.
+        // Retired columns cost +∞ through a subtracted mask (0 or −∞), so the row scan is the
+        // pricing's branch-free minimum of `c_ij − mask_j`; the first active column attaining it
+        // is then located.
         self.col_mask.clear();
         self.col_mask.resize(n, 0.0);
         let mut cols_left = n;
@@ -610,40 +667,12 @@ impl Solver {
             loop {
                 let row = &self.cost[i * n..i * n + n_real];
                 let mask = &self.col_mask[..n_real];
-                let mut lanes = [f64::INFINITY; 4];
-                let (rc, rm) = (row.chunks_exact(4), mask.chunks_exact(4));
-                let (tc, tm) = (rc.remainder(), rm.remainder());
-                for (c4, m4) in rc.zip(rm) {
-                    for l in 0..4 {
-                        let d = c4[l] + m4[l];
-                        lanes[l] = if lanes[l] < d { lanes[l] } else { d };
-                    }
-                }
-                let m01 = if lanes[1] < lanes[0] { lanes[1] } else { lanes[0] };
-                let m23 = if lanes[3] < lanes[2] { lanes[3] } else { lanes[2] };
-                let mut bc = if m23 < m01 { m23 } else { m01 };
-                for (&c, &mk) in tc.iter().zip(tm) {
-                    let d = c + mk;
-                    bc = if d < bc { d } else { bc };
-                }
+                let bc = row_min_minus::<L>(row, mask);
+                // c − mask == bc (finite) exactly when the column is active and c == bc.
                 let bj = if bc == f64::INFINITY {
                     n - 1 // only the dummy is left
                 } else {
-                    // c + mask == bc (finite) exactly when the column is active and c == bc:
-                    // find the chunk of four holding it branch-free, then the lane.
-                    let mut bj = NONE;
-                    for (k, (c4, m4)) in row.chunks_exact(4).zip(mask.chunks_exact(4)).enumerate() {
-                        let hit = (c4[0] + m4[0] == bc) | (c4[1] + m4[1] == bc) | (c4[2] + m4[2] == bc) | (c4[3] + m4[3] == bc);
-                        if hit {
-                            bj = 4 * k + (0..4).position(|l| c4[l] + m4[l] == bc).unwrap_or(0);
-                            break;
-                        }
-                    }
-                    if bj == NONE {
-                        let base = row.len() - tc.len();
-                        bj = tc.iter().zip(tm).position(|(&c, &mk)| c + mk == bc).map_or(n - 1, |t| base + t);
-                    }
-                    bj
+                    row.iter().zip(mask).position(|(&c, &mk)| c - mk == bc).unwrap_or(n - 1)
                 };
                 if self.allocate(i, bj, m - i, cols_left) {
                     if m - i == 1 && cols_left == 1 {
@@ -651,7 +680,7 @@ impl Solver {
                     }
                     break;
                 }
-                self.col_mask[bj] = f64::INFINITY;
+                self.col_mask[bj] = f64::NEG_INFINITY;
                 cols_left -= 1;
             }
         }
@@ -1277,7 +1306,6 @@ impl Solver {
         self.iterations = 0;
         self.bland_pivots = 0;
         self.price_row = 0;
-        self.isa = self.isa_override.unwrap_or_else(Isa::detect);
         self.rows_per_block = Self::rows_per_block_for(self.isa, m, n);
         // A north-west-corner basis is a staircase: potentials follow in one pass without building
         // the tree, which is only built if the optimality test finds an entering cell.

@@ -372,9 +372,10 @@ proptest! {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(96))]
 
-    /// Every pricing kernel this CPU runs (portable, AVX2, AVX-512; lengths up to 70 leave
-    /// remainders for 4 and 8 lanes) reaches the same optimum with the tree checked after every
-    /// pivot; kernels with the same block size choose the same entering cells (same pivot count).
+    /// Every kernel set this CPU runs (portable, AVX2, AVX-512: cost matrix, row-minimum basis,
+    /// pricing; lengths up to 70 leave remainders for 4 and 8 lanes) computes the same costs
+    /// bit for bit and reaches the same optimum with the tree checked after every pivot; kernels
+    /// with the same block size choose the same entering cells (same pivot count).
     #[test]
     fn pricing_kernels_agree(
         (pa, wa) in prop_oneof![sig2d(70), lattice2d(9)],
@@ -386,9 +387,12 @@ proptest! {
         let mut s = Solver::new().verify_optimality(true);
         s.isa_override = Some(Isa::Portable);
         let (d0, it0) = (s.emd(&wa, &wb, g).unwrap(), s.iterations());
+        let cost0 = s.cost[..s.m * s.n].to_vec();
         for isa in Isa::runnable() {
             s.isa_override = Some(isa);
             let d = s.emd(&wa, &wb, g).unwrap();
+            // The vector cost kernels compute the same bits as the portable one.
+            prop_assert!(s.cost[..s.m * s.n].iter().zip(&cost0).all(|(x, y)| x.to_bits() == y.to_bits()), "{:?}", isa);
             prop_assert!(rel(d, d0) < 1e-12, "{:?}: {} vs portable {}", isa, d, d0);
             if s.rows_per_block == Solver::rows_per_block_for(Isa::Portable, s.m, s.n) {
                 prop_assert_eq!(s.iterations(), it0, "{:?}", isa);
