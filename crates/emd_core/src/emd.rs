@@ -146,7 +146,8 @@ pub struct Solver {
     pot: Vec<f64>,
     // Sign bit of the potential shift per node: 0 for rows, 1 << 63 for columns.
     sign_bit: Vec<u64>,
-    adjl: Vec<Vec<usize>>,
+    adj_start: Vec<usize>,
+    adj: Vec<usize>,
     stack: Vec<usize>,
     path_a: Vec<usize>,
     path_b: Vec<usize>,
@@ -212,6 +213,25 @@ fn row_min_minus<const L: usize>(row: &[f64], vs: &[f64]) -> f64 {
         cmin = if d < cmin { d } else { cmin };
     }
     cmin
+}
+
+/// First `j` with `row[j] − sub[j] == target` (the caller knows one exists; `fallback` if not):
+/// `L` comparisons per chunk gathered into a bit mask, one branch per chunk.
+#[inline(always)]
+fn first_equal<const L: usize>(row: &[f64], sub: &[f64], target: f64, fallback: usize) -> usize {
+    let (rc, rs) = (row.chunks_exact(L), sub.chunks_exact(L));
+    let (tc, ts) = (rc.remainder(), rs.remainder());
+    for (k, (cl, sl)) in rc.zip(rs).enumerate() {
+        let mut bits = 0u32;
+        for l in 0..L {
+            bits |= ((cl[l] - sl[l] == target) as u32) << l;
+        }
+        if bits != 0 {
+            return k * L + bits.trailing_zeros() as usize;
+        }
+    }
+    let body = row.len() - tc.len();
+    tc.iter().zip(ts).position(|(&c, &s)| c - s == target).map_or(fallback, |t| body + t)
 }
 
 /// Pairwise minimum of the lanes (plain comparisons: the values are finite).
@@ -672,7 +692,7 @@ impl Solver {
                 let bj = if bc == f64::INFINITY {
                     n - 1 // only the dummy is left
                 } else {
-                    row.iter().zip(mask).position(|(&c, &mk)| c - mk == bc).unwrap_or(n - 1)
+                    first_equal::<L>(row, mask, bc, n - 1)
                 };
                 if self.allocate(i, bj, m - i, cols_left) {
                     if m - i == 1 && cols_left == 1 {
@@ -822,15 +842,31 @@ impl Solver {
     fn build_tree(&mut self) -> bool {
         let m = self.m;
         let nodes = m + self.n;
-        if self.adjl.len() < nodes {
-            self.adjl.resize_with(nodes, Vec::new);
+        // Adjacency of the basis cells per node, compressed (counting sort by node; each node's
+        // cells in increasing index order).
+        let cells = self.e_row.len();
+        let (start, adj) = (&mut self.adj_start, &mut self.adj);
+        start.clear();
+        start.resize(nodes + 1, 0);
+        for k in 0..cells {
+            start[self.e_row[k] + 1] += 1;
+            start[m + self.e_col[k] + 1] += 1;
         }
-        for l in &mut self.adjl[..nodes] {
-            l.clear();
+        for v in 0..nodes {
+            start[v + 1] += start[v];
         }
-        for k in 0..self.e_row.len() {
-            self.adjl[self.e_row[k]].push(k);
-            self.adjl[m + self.e_col[k]].push(k);
+        adj.clear();
+        adj.resize(2 * cells, 0);
+        // `fill[v]` = next free slot of node v (kept in the DFS stack buffer, unused until then).
+        let fill = &mut self.stack;
+        fill.clear();
+        fill.extend_from_slice(&start[..nodes]);
+        for k in 0..cells {
+            let (r, c) = (self.e_row[k], m + self.e_col[k]);
+            adj[fill[r]] = k;
+            fill[r] += 1;
+            adj[fill[c]] = k;
+            fill[c] += 1;
         }
         for v in [&mut self.parent, &mut self.pedge, &mut self.thread, &mut self.rev_thread, &mut self.last, &mut self.succ] {
             v.clear();
@@ -840,7 +876,7 @@ impl Solver {
         self.pot.resize(nodes, 0.0);
         self.parent[0] = 0;
         // Depth-first from the root; the pop order of the stack is a preorder.
-        let (adjl, e_row, e_col, e_cost) = (&self.adjl, &self.e_row[..], &self.e_col[..], &self.e_cost[..]);
+        let (adj_start, adj, e_row, e_col, e_cost) = (&self.adj_start[..], &self.adj[..], &self.e_row[..], &self.e_col[..], &self.e_cost[..]);
         let (parent, pedge, pot) = (&mut self.parent[..], &mut self.pedge[..], &mut self.pot[..]);
         let order = &mut self.path_a;
         order.clear();
@@ -850,7 +886,7 @@ impl Solver {
         while let Some(v) = stack.pop() {
             order.push(v);
             let (pe, pv) = (pedge[v], pot[v]);
-            for &k in &adjl[v] {
+            for &k in &adj[adj_start[v]..adj_start[v + 1]] {
                 if k == pe {
                     continue;
                 }
@@ -1253,7 +1289,7 @@ impl Solver {
         }
         // The first column attaining the row minimum (as a plain scan would choose).
         let row = &cost[best_row * n..(best_row + 1) * n];
-        let j = row.iter().zip(vs).position(|(&c, &v)| c - v == best_cmin).unwrap_or(0);
+        let j = first_equal::<L>(row, vs, best_cmin, 0);
         Some((best_row, j))
     }
 
