@@ -5,7 +5,8 @@
     included: ours computes it internally); plus cv2.EMD's relative error against POT there.
 (c) exact 1-D: ``emd_1d_batch`` per pair vs ``scipy.stats.wasserstein_distance`` per pair.
 
-Times are medians over repeats, per pair, in microseconds. Run: ``python benches/compare_emd.py``
+Times are medians over repeats, per pair, in microseconds; (b) also reports the fastest repeat of
+each (``min_us``, ``peer_min_us``, ``speedup_min``), steadier on a shared machine. Run: ``python benches/compare_emd.py``
 (``--quick`` for a smoke run). ``run(quick)`` returns the rows for benches/compare.py.
 """
 
@@ -24,9 +25,14 @@ from scipy.stats import wasserstein_distance
 import gazeintent as gi
 
 
+_MINIMA: list[float] = []
+
+
 def _median_times(fns: list[Callable[[], object]], repeats: int) -> list[float]:
     """Median wall time of each ``fn()`` in seconds. The calls are interleaved (a, b, a, b, ...)
-    so that all of them see the same machine load; one warm-up call each first."""
+    so that all of them see the same machine load; one warm-up call each first. The minima of
+    the same repeats are left in ``_MINIMA`` (on a shared, loaded machine the fastest repeat is
+    the steadier figure; both are reported)."""
     for fn in fns:
         fn()
     times: list[list[float]] = [[] for _ in fns]
@@ -35,6 +41,7 @@ def _median_times(fns: list[Callable[[], object]], repeats: int) -> list[float]:
             t0 = time.perf_counter()
             fn()
             times[k].append(time.perf_counter() - t0)
+    _MINIMA[:] = [min(t) for t in times]
     return [statistics.median(t) for t in times]
 
 
@@ -86,14 +93,17 @@ def run(quick: bool = False) -> list[dict]:
         lambda: gi.emd_batch(qa, va, qb, vb),
         lambda: [ot.emd2(va[k], vb[k], ot.dist(qa[k], qb[k], metric="euclidean")) for k in range(n_b)],
     ], reps))
+    m_call, m_batch, m_pot = (t / n_b for t in _MINIMA)
     ours = gi.emd_batch(qa, va, qb, vb)
     pot = np.array([ot.emd2(va[k], vb[k], ot.dist(qa[k], qb[k], metric="euclidean"), numItermax=10**7)
                     for k in range(n_b)])
     cvv = np.array([cv2.EMD(_cv2_sig(va[k], qa[k]), _cv2_sig(vb[k], qb[k]), cv2.DIST_L2)[0] for k in range(n_b)])
     ours_err = float(np.max(np.abs(ours - pot) / pot))
     cv_err = np.abs(cvv - pot) / pot
-    rows.append(_row("2-D 64 points, emd per call", t_call, "ot.emd2", t_pot, 3.0, max_rel_err_vs_pot=ours_err))
-    rows.append(_row("2-D 64 points, emd_batch", t_batch, "ot.emd2", t_pot, 3.0, max_rel_err_vs_pot=ours_err,
+    rows.append(_row("2-D 64 points, emd per call", t_call, "ot.emd2", t_pot, 5.0, max_rel_err_vs_pot=ours_err,
+                     min_us=m_call * 1e6, peer_min_us=m_pot * 1e6, speedup_min=m_pot / m_call))
+    rows.append(_row("2-D 64 points, emd_batch", t_batch, "ot.emd2", t_pot, 5.0, max_rel_err_vs_pot=ours_err,
+                     min_us=m_batch * 1e6, peer_min_us=m_pot * 1e6, speedup_min=m_pot / m_batch,
                      cv2_rel_err_median=float(np.median(cv_err)), cv2_rel_err_max=float(np.max(cv_err))))
 
     # (c) exact 1-D: emd_1d_batch vs scipy.

@@ -234,6 +234,45 @@ fn first_equal<const L: usize>(row: &[f64], sub: &[f64], target: f64, fallback: 
     tc.iter().zip(ts).position(|(&c, &s)| c - s == target).map_or(fallback, |t| body + t)
 }
 
+/// [`first_equal`] through the AVX-512 version in the 8-lane kernels.
+#[inline(always)]
+fn locate_equal<const L: usize>(row: &[f64], sub: &[f64], target: f64, fallback: usize) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if L == 8 {
+        // SAFETY: the 8-lane instantiations run only inside the AVX-512 kernels, which
+        // `Isa::detect` selects only on CPUs with AVX-512F.
+        return unsafe { first_equal_avx512(row, sub, target, fallback) };
+    }
+    first_equal::<L>(row, sub, target, fallback)
+}
+
+/// [`first_equal`] for AVX-512: the comparison masks of eight chunks (64 columns) are gathered
+/// into one word, so a row of up to 64 columns is searched without a data-dependent branch.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f")]
+unsafe fn first_equal_avx512(row: &[f64], sub: &[f64], target: f64, fallback: usize) -> usize {
+    use std::arch::x86_64::*;
+    let n = row.len().min(sub.len());
+    let t = _mm512_set1_pd(target);
+    let mut k = 0;
+    while k + 64 <= n {
+        let mut bits = 0u64;
+        for c in 0..8 {
+            // SAFETY: k + 8c + 8 ≤ n for c < 8, within both slices.
+            let (x, y) = unsafe { (_mm512_loadu_pd(row.as_ptr().add(k + 8 * c)), _mm512_loadu_pd(sub.as_ptr().add(k + 8 * c))) };
+            bits |= (_mm512_cmp_pd_mask::<_CMP_EQ_OQ>(_mm512_sub_pd(x, y), t) as u64) << (8 * c);
+        }
+        if bits != 0 {
+            return k + bits.trailing_zeros() as usize;
+        }
+        k += 64;
+    }
+    k + first_equal::<8>(&row[k..n], &sub[k..n], target, fallback.wrapping_sub(k))
+}
+
 /// Pairwise minimum of the lanes (plain comparisons: the values are finite).
 #[inline(always)]
 fn lanes_min<const L: usize>(lanes: &[f64; L]) -> f64 {
@@ -692,7 +731,7 @@ impl Solver {
                 let bj = if bc == f64::INFINITY {
                     n - 1 // only the dummy is left
                 } else {
-                    first_equal::<L>(row, mask, bc, n - 1)
+                    locate_equal::<L>(row, mask, bc, n - 1)
                 };
                 if self.allocate(i, bj, m - i, cols_left) {
                     if m - i == 1 && cols_left == 1 {
@@ -1261,7 +1300,9 @@ impl Solver {
         let mut best = -tol;
         let mut best_row = NONE;
         let mut best_cmin = 0.0;
-        let mut i = self.price_row % m;
+        // `price_row` < m: reset to 0 per solve, then always a wrapped row index.
+        let mut i = self.price_row;
+        debug_assert!(i < m);
         let mut in_block = 0;
         for _ in 0..m {
             let row = &cost[i * n..(i + 1) * n];
@@ -1289,7 +1330,7 @@ impl Solver {
         }
         // The first column attaining the row minimum (as a plain scan would choose).
         let row = &cost[best_row * n..(best_row + 1) * n];
-        let j = first_equal::<L>(row, vs, best_cmin, 0);
+        let j = locate_equal::<L>(row, vs, best_cmin, 0);
         Some((best_row, j))
     }
 
