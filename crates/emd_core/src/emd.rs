@@ -1118,30 +1118,42 @@ impl Solver {
         // Potentials are fixed only up to that shift, so shift whichever side is smaller: S
         // (its preorder segment q..last[q]) or the rest of the tree by −δ (the remaining arc of
         // the cyclic thread); reduced costs are the same either way.
-        let (thread, pot, sign_bit) = (&self.thread[..], &mut self.pot[..], &self.sign_bit[..]);
+        let (thread, rev_thread, pot, sign_bit) = (&self.thread[..], &self.rev_thread[..], &mut self.pot[..], &self.sign_bit[..]);
         let nodes = m + n;
-        let (mut v, stop, d_row) = if 2 * at(&self.succ, q) <= nodes {
-            (q, at(&self.last, q), d_row)
+        let s_size = at(&self.succ, q);
+        let (first, last, count, d_row) = if 2 * s_size <= nodes {
+            (q, at(&self.last, q), s_size, d_row)
         } else {
-            (at(thread, at(&self.last, q)), at(&self.rev_thread, q), -d_row)
+            (at(thread, at(&self.last, q)), at(&self.rev_thread, q), nodes - s_size, -d_row)
         };
-        // Bounded by the node count so that even a (never observed) broken thread cannot hang
-        // a live loop; the verifying solve would then report the inconsistency.
-        debug_assert!(thread.len() >= nodes && pot.len() >= nodes && sign_bit.len() >= nodes);
-        for _ in 0..nodes {
+        // The side is a run of `count` consecutive preorder nodes from `first` to `last`; it is
+        // walked from both ends at once (thread forwards, reverse thread backwards): two
+        // independent chains of dependent loads instead of one twice as long. The count comes
+        // from the subtree sizes, so the walk is bounded by the node count even if the thread
+        // were broken (never observed; the verifying solve would report it).
+        debug_assert!(count >= 1 && count <= nodes);
+        debug_assert!(thread.len() >= nodes && rev_thread.len() >= nodes && pot.len() >= nodes && sign_bit.len() >= nodes);
+        let (mut f, mut b) = (first, last);
+        // Sign flip for column nodes by XOR with the node's sign bit from a table (a row/column
+        // test here compiles to a branch that mispredicts).
+        let shift = |pot: &mut [f64], v: usize| {
             debug_assert!(v < nodes);
-            // SAFETY: the thread is a permutation of 0..nodes (built by `build_tree`, kept by
-            // `rehang`; checked after every pivot when verifying), and all slices hold ≥ nodes.
+            // SAFETY: v is a node (< nodes): the thread is a permutation of 0..nodes (built by
+            // `build_tree`, kept by `rehang`; checked after every pivot when verifying), and
+            // all slices hold ≥ nodes.
             unsafe {
-                // Sign flip for column nodes by XOR with the node's sign bit from a table (a
-                // row/column test here compiles to a branch that mispredicts).
                 let flip = *sign_bit.get_unchecked(v);
                 *pot.get_unchecked_mut(v) += f64::from_bits(d_row.to_bits() ^ flip);
-                if v == stop {
-                    break;
-                }
-                v = *thread.get_unchecked(v);
             }
+        };
+        for _ in 0..count / 2 {
+            shift(pot, f);
+            shift(pot, b);
+            f = at(thread, f);
+            b = at(rev_thread, b);
+        }
+        if count % 2 == 1 {
+            shift(pot, f); // the middle node, reached by both walks
         }
         theta
     }
