@@ -21,10 +21,15 @@
 //! sizes and the last node of each subtree. The cycle of an entering cell is found by climbing
 //! from its two ends (always from the smaller subtree) to their join; a pivot re-roots only the
 //! cut-off subtree's stem, re-links its preorder segment after the new parent, and shifts the
-//! dual potentials (`u_i + v_j = c_ij`) of the smaller side of the cut by one constant. Pricing
-//! is a block search over the reduced costs `c_ij − u_i − v_j` (a few rows at a time, resuming
-//! where the last search stopped, the most negative cell of the first block that
-//! has one enters). The leaving cell is the blocking cell of the cycle closed by the entering cell.
+//! dual potentials (`u_i + v_j = c_ij`) of the smaller side of the cut by one constant (walking
+//! that preorder run from both ends at once). Pricing is a block search over the reduced costs
+//! `c_ij − u_i − v_j` (a few rows at a time, resuming where the last search stopped, the most
+//! negative cell of the first block that has one enters). The leaving cell is the blocking cell
+//! of the cycle closed by the entering cell. The pivot's data-dependent choices (climbing side,
+//! leaving cell, which ancestors change) are selects rather than branches, since they mispredict.
+//! The cost matrix, the row-minimum basis and the pricing run on the widest vector unit the CPU
+//! has (AVX-512, AVX2, or portable code; detected once per process; all compute the same costs
+//! bit for bit, and the AVX-512 kernel searches blocks four times larger).
 //! After a run of degenerate pivots (zero step) the solver switches to Bland's rule (lowest-index
 //! entering and leaving cells), which cannot cycle, until a pivot makes progress again. The solver
 //! stops only when no reduced cost is below `−tol` (`tol` relative to the largest |cost|); if the
@@ -420,7 +425,6 @@ impl Solver {
                 }
             }
         }
-        self.isa = self.isa_override.unwrap_or_else(Isa::detect);
         self.setup(wa, wb, sa, sb, ground);
         self.solve()
     }
@@ -490,6 +494,8 @@ impl Solver {
             }
             return;
         }
+        // Kernel set of this solve (the lean path above needs none).
+        self.isa = self.isa_override.unwrap_or_else(Isa::detect);
         // Cost matrix, m × n, dummy line at zero cost.
         // Every real cell is written below; only the dummy line needs zeros, so the buffer is
         // not cleared (saves a memset of the whole matrix per solve).
