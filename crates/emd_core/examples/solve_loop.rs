@@ -1,6 +1,7 @@
 //! Fixed-work loop for instruction-count profiling (`perf stat`, callgrind) of the EMD solver:
 //! `cargo run --release -p emd_core --example solve_loop -- 2d 64 500 [vogel]` (kind, size,
-//! repeats, initial basis).
+//! repeats, initial basis). `PAIRS=200` in the environment solves that many distinct pairs per
+//! repeat instead of 20 (as many as `benches/compare_emd.py`).
 
 use emd_core::emd::{Ground, InitialBasis, Solver};
 
@@ -21,7 +22,8 @@ fn main() {
     let reps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(200);
     let dim = if kind == "1d" { 1 } else { 2 };
     let mut rng = Rng(0x9E3779B97F4A7C15);
-    let pairs: Vec<_> = (0..20)
+    let npairs: usize = std::env::var("PAIRS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let pairs: Vec<_> = (0..npairs)
         .map(|_| {
             let mut sig = || {
                 let p: Vec<f64> = if dim == 1 { (0..n).map(|i| i as f64 + 0.5).collect() } else { (0..2 * n).map(|_| rng.next() * 100.0).collect() };

@@ -1120,7 +1120,9 @@ impl Solver {
         self.rehang(u_out, q, p, leave, a);
         // Potentials of S: q's new value fixes the shift for all of S.
         let delta = c_in - at(&self.pot, p) - at(&self.pot, q);
-        let d_row: f64 = if q < m { delta } else { -delta };
+        // Rows of S shift by +δ when q is a row, by −δ when q is a column (sign bit from the
+        // node table: a branch here mispredicts).
+        let d_row = f64::from_bits(delta.to_bits() ^ at(&self.sign_bit, q));
         // Potentials are fixed only up to that shift, so shift whichever side is smaller: S
         // (its preorder segment q..last[q]) or the rest of the tree by −δ (the remaining arc of
         // the cyclic thread); reduced costs are the same either way.
@@ -1158,8 +1160,14 @@ impl Solver {
             f = at(thread, f);
             b = at(rev_thread, b);
         }
-        if count % 2 == 1 {
-            shift(pot, f); // the middle node, reached by both walks
+        // The middle node of an odd run, reached by both walks; for an even run `f` is the node
+        // after the run and gets +0.0 (a no-op), which avoids a mispredicted branch.
+        let odd = count % 2 == 1;
+        // SAFETY: f is a node (< nodes), as above.
+        unsafe {
+            let flip = *sign_bit.get_unchecked(f);
+            let d = std::hint::select_unpredictable(odd, d_row, 0.0);
+            *pot.get_unchecked_mut(f) += f64::from_bits(d.to_bits() ^ flip);
         }
         theta
     }
