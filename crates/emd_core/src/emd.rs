@@ -98,17 +98,21 @@ pub fn check_positions(arg: &'static str, p: &[f64], n: usize, dim: usize) -> Re
 
 /// Rule for the initial basic feasible solution of the non-1-D (or unequal-mass) case.
 ///
-/// Measured on random 2-D signatures (callgrind instruction counts and wall time, see
-/// docs/benchmarks.md): Vogel's approximation needs ~40 % fewer pivots than the row-minimum rule
-/// but costs more than it saves (64 points: 1.77 M vs 1.43 M instructions per solve; 256 points:
-/// 35 M vs 25 M), so `Auto` uses the row-minimum rule.
+/// Measured on random 2-D signatures (see docs/benchmarks.md): Vogel's approximation needs the
+/// fewest pivots but costs far more than it saves; the modified row minimum needs ~10 % fewer
+/// pivots than the plain row rule for the same setup work (64 points: 193 vs 215 pivots, −11 %
+/// wall time), so `Auto` uses it wherever no dummy line balances the masses.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub enum InitialBasis {
-    /// North-west corner for sorted 1-D equal-mass signatures (optimal there), else row minimum.
+    /// North-west corner for sorted 1-D equal-mass signatures (optimal there); else the modified
+    /// row minimum for equal masses, the row minimum when a dummy line takes the excess.
     #[default]
     Auto,
-    /// Each row in turn is served from its cheapest active columns.
+    /// Each row in turn is served from its cheapest active columns until it is exhausted.
     RowMinimum,
+    /// Rows visited round-robin, each visit serving one allocation at the row's cheapest active
+    /// column (the row minimum for unequal masses, whose dummy line must be served last).
+    ModifiedRowMinimum,
     /// Vogel's approximation (largest regret first), penalties kept incrementally.
     Vogel,
 }
@@ -526,7 +530,8 @@ impl Solver {
         } else {
             match self.initial_basis {
                 InitialBasis::Vogel => self.init_vogel(),
-                InitialBasis::Auto | InitialBasis::RowMinimum => self.init_row_minimum(),
+                InitialBasis::RowMinimum => self.init_row_minimum(false),
+                InitialBasis::Auto | InitialBasis::ModifiedRowMinimum => self.init_row_minimum(!self.dummy_row && !self.dummy_col),
             }
         }
     }
@@ -693,32 +698,35 @@ impl Solver {
     ///
     /// A dummy sink column is served last, so that the real columns are filled exactly and the
     /// rounding residue of `Σa − Σb` lands on the dummy (matters for extreme mass ratios).
-    fn init_row_minimum(&mut self) {
+    fn init_row_minimum(&mut self, modified: bool) {
         match self.isa {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX-512F.
-            Isa::Avx512 => unsafe { self.init_row_minimum_avx512() },
+            Isa::Avx512 => unsafe { self.init_row_minimum_avx512(modified) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX2.
-            Isa::Avx2 => unsafe { self.init_row_minimum_avx2() },
-            _ => self.init_row_minimum_lanes::<4>(),
+            Isa::Avx2 => unsafe { self.init_row_minimum_avx2(modified) },
+            _ => self.init_row_minimum_lanes::<4>(modified),
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn init_row_minimum_avx2(&mut self) {
-        self.init_row_minimum_lanes::<4>()
+    unsafe fn init_row_minimum_avx2(&mut self, modified: bool) {
+        self.init_row_minimum_lanes::<4>(modified)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,avx512f")]
-    unsafe fn init_row_minimum_avx512(&mut self) {
-        self.init_row_minimum_lanes::<8>()
+    unsafe fn init_row_minimum_avx512(&mut self, modified: bool) {
+        self.init_row_minimum_lanes::<8>(modified)
     }
 
     #[inline(always)]
-    fn init_row_minimum_lanes<const L: usize>(&mut self) {
+    fn init_row_minimum_lanes<const L: usize>(&mut self, modified: bool) {
+        if modified {
+            return self.init_modified_row_minimum_lanes::<L>();
+        }
         self.clear_basis();
         let (m, n) = (self.m, self.n);
         let n_real = n - self.dummy_col as usize;
@@ -747,6 +755,44 @@ impl Solver {
                 }
                 self.col_mask[bj] = f64::NEG_INFINITY;
                 cols_left -= 1;
+            }
+        }
+    }
+
+    /// Modified row-minimum rule (no dummy line): the active rows in turn, round-robin, each
+    /// visit allocating at the row's cheapest active column and retiring the row or the column.
+    /// Every step retires one line (both on the last cell), so the basis is a spanning tree of
+    /// m+n−1 cells as with the plain rule.
+    #[inline(always)]
+    fn init_modified_row_minimum_lanes<const L: usize>(&mut self) {
+        debug_assert!(!self.dummy_row && !self.dummy_col);
+        self.clear_basis();
+        let (m, n) = (self.m, self.n);
+        self.col_mask.clear();
+        self.col_mask.resize(n, 0.0);
+        self.row_on.clear();
+        self.row_on.resize(m, true);
+        let (mut rows_left, mut cols_left) = (m, n);
+        loop {
+            for i in 0..m {
+                if !self.row_on[i] {
+                    continue;
+                }
+                let row = &self.cost[i * n..(i + 1) * n];
+                let mask = &self.col_mask[..n];
+                let bc = row_min_minus::<L>(row, mask);
+                let bj = locate_equal::<L>(row, mask, bc, n - 1);
+                let last = rows_left == 1 && cols_left == 1;
+                if self.allocate(i, bj, rows_left, cols_left) {
+                    self.row_on[i] = false;
+                    rows_left -= 1;
+                } else {
+                    self.col_mask[bj] = f64::NEG_INFINITY;
+                    cols_left -= 1;
+                }
+                if last {
+                    return;
+                }
             }
         }
     }

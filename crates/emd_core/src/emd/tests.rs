@@ -274,6 +274,18 @@ proptest! {
         let d_row = Solver::with_initial_basis(InitialBasis::RowMinimum).emd(&wa, &wb, g).unwrap();
         let d_vogel = Solver::with_initial_basis(InitialBasis::Vogel).emd(&wa, &wb, g).unwrap();
         prop_assert!((d_row - d_vogel).abs() <= 1e-9 * d_row.max(1e-3), "{} vs {}", d_row, d_vogel);
+        // The modified row minimum, with the tree checked after every pivot, balanced and not
+        // (unequal masses fall back to the plain rule).
+        for k in [1.0, 1.7] {
+            let wb = rescale(&wb, wa.iter().sum::<f64>() * k);
+            let d_plain = Solver::with_initial_basis(InitialBasis::RowMinimum).emd(&wa, &wb, g).unwrap();
+            let mut s = Solver::with_initial_basis(InitialBasis::ModifiedRowMinimum).verify_optimality(true);
+            let d_mod = s.emd(&wa, &wb, g).unwrap();
+            prop_assert!(rel(d_mod, d_plain) < 1e-9, "k={}: {} vs {}", k, d_mod, d_plain);
+            let mut f = Vec::new();
+            s.flow_into(&mut f);
+            check_flow(&f, &wa, &wb);
+        }
     }
 }
 
