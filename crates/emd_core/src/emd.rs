@@ -13,9 +13,11 @@
 //! for 1-D signatures of equal mass sorted by position (the cost `|x − y|` is then a Monge matrix, so
 //! that basis is already optimal — Hoffman 1963 — and the first optimality test ends the solve; its
 //! potentials follow along the staircase without building the tree; release builds skip even the
-//! cost matrix and the optimality test there, [`Solver::verify_optimality`] forces both), and the
-//! row-minimum rule otherwise (Vogel's approximation is available via [`InitialBasis::Vogel`]; it
-//! saves pivots but costs more than it saves on the signatures measured). Each basis is a spanning
+//! cost matrix and the optimality test there, [`Solver::verify_optimality`] forces both), and
+//! otherwise the modified row-minimum rule (rows round-robin, one allocation per visit) for equal
+//! masses, the plain row-minimum rule when a dummy line takes the excess (Vogel's approximation is
+//! available via [`InitialBasis::Vogel`]; it saves pivots but costs more than it saves on the
+//! signatures measured). Each basis is a spanning
 //! tree on the m+n row/column nodes with exactly m+n−1 basic cells (degenerate zero-flow cells are
 //! kept), stored network-simplex style: parent and parent cell, a cyclic preorder thread, subtree
 //! sizes and the last node of each subtree. The cycle of an entering cell is found by climbing
