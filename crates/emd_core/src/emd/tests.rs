@@ -446,3 +446,32 @@ proptest! {
         prop_assert!(rel(d, d_bland) < 1e-9, "{} vs Bland {}", d, d_bland);
     }
 }
+
+/// The column locators (portable with 4 and 8 lanes, AVX-512 bit masks when the CPU has it) find
+/// the first column attaining a value, across chunk and 64-column boundaries, and return the
+/// fallback when no column does.
+#[test]
+fn column_locators_agree() {
+    for n in [1usize, 3, 7, 8, 9, 63, 64, 65, 72, 127, 128, 130] {
+        let row: Vec<f64> = (0..n).map(|j| ((j * 37) % 11) as f64).collect();
+        let sub: Vec<f64> = (0..n).map(|j| ((j * 5) % 3) as f64 * 0.5).collect();
+        for t in 0..n {
+            let target = row[t] - sub[t];
+            let want = (0..n).position(|j| row[j] - sub[j] == target).unwrap();
+            assert_eq!(first_equal::<4>(&row, &sub, target, NONE), want, "n={n} t={t}");
+            assert_eq!(first_equal::<8>(&row, &sub, target, NONE), want, "n={n} t={t}");
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F (checked above).
+                assert_eq!(unsafe { first_equal_avx512(&row, &sub, target, NONE) }, want, "n={n} t={t}");
+            }
+        }
+        assert_eq!(first_equal::<4>(&row, &sub, -1e9, 77), 77);
+        assert_eq!(first_equal::<8>(&row, &sub, -1e9, 77), 77);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: as above.
+            assert_eq!(unsafe { first_equal_avx512(&row, &sub, -1e9, 77) }, 77);
+        }
+    }
+}
