@@ -13,18 +13,25 @@
 //! for 1-D signatures of equal mass sorted by position (the cost `|x − y|` is then a Monge matrix, so
 //! that basis is already optimal — Hoffman 1963 — and the first optimality test ends the solve; its
 //! potentials follow along the staircase without building the tree; release builds skip even the
-//! cost matrix and the optimality test there, [`Solver::verify_optimality`] forces both), and the
-//! row-minimum rule otherwise (Vogel's approximation is available via [`InitialBasis::Vogel`]; it
-//! saves pivots but costs more than it saves on the signatures measured). Each basis is a spanning
+//! cost matrix and the optimality test there, [`Solver::verify_optimality`] forces both), and
+//! otherwise the modified row-minimum rule (rows round-robin, one allocation per visit) for equal
+//! masses, the plain row-minimum rule when a dummy line takes the excess (Vogel's approximation is
+//! available via [`InitialBasis::Vogel`]; it saves pivots but costs more than it saves on the
+//! signatures measured). Each basis is a spanning
 //! tree on the m+n row/column nodes with exactly m+n−1 basic cells (degenerate zero-flow cells are
 //! kept), stored network-simplex style: parent and parent cell, a cyclic preorder thread, subtree
 //! sizes and the last node of each subtree. The cycle of an entering cell is found by climbing
 //! from its two ends (always from the smaller subtree) to their join; a pivot re-roots only the
 //! cut-off subtree's stem, re-links its preorder segment after the new parent, and shifts the
-//! dual potentials (`u_i + v_j = c_ij`) of the smaller side of the cut by one constant. Pricing
-//! is a block search over the reduced costs `c_ij − u_i − v_j` (a few rows at a time, resuming
-//! where the last search stopped, the most negative cell of the first block that
-//! has one enters). The leaving cell is the blocking cell of the cycle closed by the entering cell.
+//! dual potentials (`u_i + v_j = c_ij`) of the smaller side of the cut by one constant (walking
+//! that preorder run from both ends at once). Pricing is a block search over the reduced costs
+//! `c_ij − u_i − v_j` (a few rows at a time, resuming where the last search stopped, the most
+//! negative cell of the first block that has one enters). The leaving cell is the blocking cell
+//! of the cycle closed by the entering cell. The pivot's data-dependent choices (climbing side,
+//! leaving cell, which ancestors change) are selects rather than branches, since they mispredict.
+//! The cost matrix, the row-minimum basis and the pricing run on the widest vector unit the CPU
+//! has (AVX-512, AVX2, or portable code; detected once per process; all compute the same costs
+//! bit for bit, and the AVX-512 kernel searches blocks four times larger).
 //! After a run of degenerate pivots (zero step) the solver switches to Bland's rule (lowest-index
 //! entering and leaving cells), which cannot cycle, until a pivot makes progress again. The solver
 //! stops only when no reduced cost is below `−tol` (`tol` relative to the largest |cost|); if the
@@ -93,17 +100,21 @@ pub fn check_positions(arg: &'static str, p: &[f64], n: usize, dim: usize) -> Re
 
 /// Rule for the initial basic feasible solution of the non-1-D (or unequal-mass) case.
 ///
-/// Measured on random 2-D signatures (callgrind instruction counts and wall time, see
-/// docs/benchmarks.md): Vogel's approximation needs ~40 % fewer pivots than the row-minimum rule
-/// but costs more than it saves (64 points: 1.77 M vs 1.43 M instructions per solve; 256 points:
-/// 35 M vs 25 M), so `Auto` uses the row-minimum rule.
+/// Measured on random 2-D signatures (see docs/benchmarks.md): Vogel's approximation needs the
+/// fewest pivots but costs far more than it saves; the modified row minimum needs ~10 % fewer
+/// pivots than the plain row rule for the same setup work (64 points: 193 vs 215 pivots, −11 %
+/// wall time), so `Auto` uses it wherever no dummy line balances the masses.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub enum InitialBasis {
-    /// North-west corner for sorted 1-D equal-mass signatures (optimal there), else row minimum.
+    /// North-west corner for sorted 1-D equal-mass signatures (optimal there); else the modified
+    /// row minimum for equal masses, the row minimum when a dummy line takes the excess.
     #[default]
     Auto,
-    /// Each row in turn is served from its cheapest active columns.
+    /// Each row in turn is served from its cheapest active columns until it is exhausted.
     RowMinimum,
+    /// Rows visited round-robin, each visit serving one allocation at the row's cheapest active
+    /// column (the row minimum for unequal masses, whose dummy line must be served last).
+    ModifiedRowMinimum,
     /// Vogel's approximation (largest regret first), penalties kept incrementally.
     Vogel,
 }
@@ -144,7 +155,10 @@ pub struct Solver {
     succ: Vec<usize>,
     last: Vec<usize>,
     pot: Vec<f64>,
-    adjl: Vec<Vec<usize>>,
+    // Sign bit of the potential shift per node: 0 for rows, 1 << 63 for columns.
+    sign_bit: Vec<u64>,
+    adj_start: Vec<usize>,
+    adj: Vec<usize>,
     stack: Vec<usize>,
     path_a: Vec<usize>,
     path_b: Vec<usize>,
@@ -160,6 +174,9 @@ pub struct Solver {
     cpen: Vec<f64>,
     cost_t: Vec<f64>,
     price_row: usize,
+    // Pricing kernel of the current solve, and a test-only override of the detected one.
+    isa: Isa,
+    isa_override: Option<Isa>,
     // Rows per pricing block: about sqrt(m·n) cells (set once per solve).
     rows_per_block: usize,
     staircase: bool,
@@ -185,6 +202,157 @@ fn at_mut<T>(s: &mut [T], i: usize) -> &mut T {
     debug_assert!(i < s.len(), "index {i} out of bounds ({})", s.len());
     // SAFETY: as for `at`.
     unsafe { s.get_unchecked_mut(i) }
+}
+
+/// `min_j row[j] − vs[j]` with `L` independent lanes (one vector register of the target ISA;
+/// the running minimum is the first operand so the select maps onto MINPD in place), plain
+/// comparisons (the values are finite).
+#[inline(always)]
+fn row_min_minus<const L: usize>(row: &[f64], vs: &[f64]) -> f64 {
+    let mut lanes = [f64::INFINITY; L];
+    let (rc, rv) = (row.chunks_exact(L), vs.chunks_exact(L));
+    let (tc, tv) = (rc.remainder(), rv.remainder());
+    for (cl, vl) in rc.zip(rv) {
+        for l in 0..L {
+            let d = cl[l] - vl[l];
+            lanes[l] = if lanes[l] < d { lanes[l] } else { d };
+        }
+    }
+    let mut cmin = lanes_min(&lanes);
+    for (&c, &v) in tc.iter().zip(tv) {
+        let d = c - v;
+        cmin = if d < cmin { d } else { cmin };
+    }
+    cmin
+}
+
+/// First `j` with `row[j] − sub[j] == target` (the caller knows one exists; `fallback` if not):
+/// `L` comparisons per chunk gathered into a bit mask, one branch per chunk.
+#[inline(always)]
+fn first_equal<const L: usize>(row: &[f64], sub: &[f64], target: f64, fallback: usize) -> usize {
+    let (rc, rs) = (row.chunks_exact(L), sub.chunks_exact(L));
+    let (tc, ts) = (rc.remainder(), rs.remainder());
+    for (k, (cl, sl)) in rc.zip(rs).enumerate() {
+        let mut bits = 0u32;
+        for l in 0..L {
+            bits |= ((cl[l] - sl[l] == target) as u32) << l;
+        }
+        if bits != 0 {
+            return k * L + bits.trailing_zeros() as usize;
+        }
+    }
+    let body = row.len() - tc.len();
+    tc.iter().zip(ts).position(|(&c, &s)| c - s == target).map_or(fallback, |t| body + t)
+}
+
+/// [`first_equal`] through the AVX-512 version in the 8-lane kernels.
+#[inline(always)]
+fn locate_equal<const L: usize>(row: &[f64], sub: &[f64], target: f64, fallback: usize) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if L == 8 {
+        // SAFETY: the 8-lane instantiations run only inside the AVX-512 kernels, which
+        // `Isa::detect` selects only on CPUs with AVX-512F.
+        return unsafe { first_equal_avx512(row, sub, target, fallback) };
+    }
+    first_equal::<L>(row, sub, target, fallback)
+}
+
+/// [`first_equal`] for AVX-512: the comparison masks of eight chunks (64 columns) are gathered
+/// into one word, so a row of up to 64 columns is searched without a data-dependent branch.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f")]
+unsafe fn first_equal_avx512(row: &[f64], sub: &[f64], target: f64, fallback: usize) -> usize {
+    use std::arch::x86_64::*;
+    let n = row.len().min(sub.len());
+    let t = _mm512_set1_pd(target);
+    let mut k = 0;
+    while k + 64 <= n {
+        let mut bits = 0u64;
+        for c in 0..8 {
+            // SAFETY: k + 8c + 8 ≤ n for c < 8, within both slices.
+            let (x, y) = unsafe { (_mm512_loadu_pd(row.as_ptr().add(k + 8 * c)), _mm512_loadu_pd(sub.as_ptr().add(k + 8 * c))) };
+            bits |= (_mm512_cmp_pd_mask::<_CMP_EQ_OQ>(_mm512_sub_pd(x, y), t) as u64) << (8 * c);
+        }
+        if bits != 0 {
+            return k + bits.trailing_zeros() as usize;
+        }
+        k += 64;
+    }
+    k + first_equal::<8>(&row[k..n], &sub[k..n], target, fallback.wrapping_sub(k))
+}
+
+/// Pairwise minimum of the lanes (plain comparisons: the values are finite).
+#[inline(always)]
+fn lanes_min<const L: usize>(lanes: &[f64; L]) -> f64 {
+    let mut w = *lanes;
+    let mut k = L;
+    while k > 1 {
+        k /= 2;
+        for l in 0..k {
+            w[l] = if w[l + k] < w[l] { w[l + k] } else { w[l] };
+        }
+    }
+    w[0]
+}
+
+/// Vector instruction set of the pricing kernel, detected once per process.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    #[default]
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Isa {
+    /// Eight f64 lanes per vector (AVX-512).
+    fn is_wide(self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            self == Isa::Avx512
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            false
+        }
+    }
+
+    fn detect() -> Isa {
+        static ISA: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *ISA.get_or_init(|| {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    return Isa::Avx512;
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    return Isa::Avx2;
+                }
+            }
+            Isa::Portable
+        })
+    }
+
+    /// Every kernel this CPU can run (for tests comparing them).
+    #[cfg(test)]
+    fn runnable() -> Vec<Isa> {
+        let mut v = vec![Isa::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                v.push(Isa::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                v.push(Isa::Avx512);
+            }
+        }
+        v
+    }
 }
 
 /// Outcome of the balance of the filtered masses.
@@ -332,6 +500,8 @@ impl Solver {
             }
             return;
         }
+        // Kernel set of this solve (the lean path above needs none).
+        self.isa = self.isa_override.unwrap_or_else(Isa::detect);
         // Cost matrix, m × n, dummy line at zero cost.
         // Every real cell is written below; only the dummy line needs zeros, so the buffer is
         // not cleared (saves a memset of the whole matrix per solve).
@@ -347,42 +517,7 @@ impl Solver {
             self.cost[(m - 1) * n..m * n].fill(0.0);
         }
         match ground {
-            Ground::Points { a, b, dim } => {
-                // Column coordinates gathered coordinate-major (`dim` contiguous runs of `nr`),
-                // so each row is a straight, vectorisable pass per coordinate. The squares are
-                // summed in coordinate order as before, so the costs are bit-identical.
-                let cp = &mut self.col_pos_t;
-                cp.clear();
-                for t in 0..dim {
-                    cp.extend(self.col_orig.iter().map(|&j| b[j * dim + t]));
-                }
-                for (ii, &i) in self.row_orig.iter().enumerate() {
-                    let pa = &a[i * dim..(i + 1) * dim];
-                    let row = &mut self.cost[ii * n..ii * n + nr];
-                    if dim == 1 {
-                        let x = pa[0];
-                        for (c, &y) in row.iter_mut().zip(&cp[..nr]) {
-                            *c = (x - y).abs();
-                        }
-                    } else {
-                        let x = pa[0];
-                        for (c, &y) in row.iter_mut().zip(&cp[..nr]) {
-                            let d = x - y;
-                            *c = d * d;
-                        }
-                        for t in 1..dim {
-                            let x = pa[t];
-                            for (c, &y) in row.iter_mut().zip(&cp[t * nr..(t + 1) * nr]) {
-                                let d = x - y;
-                                *c += d * d;
-                            }
-                        }
-                        for c in row.iter_mut() {
-                            *c = c.sqrt();
-                        }
-                    }
-                }
-            }
+            Ground::Points { a, b, dim } => self.cost_from_points(a, b, dim),
             Ground::Cost(c) => {
                 let n0 = self.n_orig;
                 for (ii, &i) in self.row_orig.iter().enumerate() {
@@ -397,7 +532,73 @@ impl Solver {
         } else {
             match self.initial_basis {
                 InitialBasis::Vogel => self.init_vogel(),
-                InitialBasis::Auto | InitialBasis::RowMinimum => self.init_row_minimum(),
+                InitialBasis::RowMinimum => self.init_row_minimum(false),
+                InitialBasis::Auto | InitialBasis::ModifiedRowMinimum => self.init_row_minimum(!self.dummy_row && !self.dummy_col),
+            }
+        }
+    }
+
+    /// Euclidean cost matrix of the real rows and columns (the widest vector kernel the CPU
+    /// has; all of them compute the same bits).
+    fn cost_from_points(&mut self, a: &[f64], b: &[f64], dim: usize) {
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX-512F.
+            Isa::Avx512 => unsafe { self.cost_from_points_avx512(a, b, dim) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX2.
+            Isa::Avx2 => unsafe { self.cost_from_points_avx2(a, b, dim) },
+            _ => self.cost_from_points_impl(a, b, dim),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn cost_from_points_avx2(&mut self, a: &[f64], b: &[f64], dim: usize) {
+        self.cost_from_points_impl(a, b, dim)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    unsafe fn cost_from_points_avx512(&mut self, a: &[f64], b: &[f64], dim: usize) {
+        self.cost_from_points_impl(a, b, dim)
+    }
+
+    #[inline(always)]
+    fn cost_from_points_impl(&mut self, a: &[f64], b: &[f64], dim: usize) {
+        let (n, nr) = (self.n, self.col_orig.len());
+        // Column coordinates gathered coordinate-major (`dim` contiguous runs of `nr`),
+        // so each row is a straight, vectorisable pass per coordinate. The squares are
+        // summed in coordinate order as before, so the costs are bit-identical.
+        let cp = &mut self.col_pos_t;
+        cp.clear();
+        for t in 0..dim {
+            cp.extend(self.col_orig.iter().map(|&j| b[j * dim + t]));
+        }
+        for (ii, &i) in self.row_orig.iter().enumerate() {
+            let pa = &a[i * dim..(i + 1) * dim];
+            let row = &mut self.cost[ii * n..ii * n + nr];
+            if dim == 1 {
+                let x = pa[0];
+                for (c, &y) in row.iter_mut().zip(&cp[..nr]) {
+                    *c = (x - y).abs();
+                }
+            } else {
+                let x = pa[0];
+                for (c, &y) in row.iter_mut().zip(&cp[..nr]) {
+                    let d = x - y;
+                    *c = d * d;
+                }
+                for t in 1..dim {
+                    let x = pa[t];
+                    for (c, &y) in row.iter_mut().zip(&cp[t * nr..(t + 1) * nr]) {
+                        let d = x - y;
+                        *c += d * d;
+                    }
+                }
+                for c in row.iter_mut() {
+                    *c = c.sqrt();
+                }
             }
         }
     }
@@ -499,12 +700,41 @@ impl Solver {
     ///
     /// A dummy sink column is served last, so that the real columns are filled exactly and the
     /// rounding residue of `Σa − Σb` lands on the dummy (matters for extreme mass ratios).
-    fn init_row_minimum(&mut self) {
+    fn init_row_minimum(&mut self, modified: bool) {
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX-512F.
+            Isa::Avx512 => unsafe { self.init_row_minimum_avx512(modified) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX2.
+            Isa::Avx2 => unsafe { self.init_row_minimum_avx2(modified) },
+            _ => self.init_row_minimum_lanes::<4>(modified),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn init_row_minimum_avx2(&mut self, modified: bool) {
+        self.init_row_minimum_lanes::<4>(modified)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    unsafe fn init_row_minimum_avx512(&mut self, modified: bool) {
+        self.init_row_minimum_lanes::<8>(modified)
+    }
+
+    #[inline(always)]
+    fn init_row_minimum_lanes<const L: usize>(&mut self, modified: bool) {
+        if modified {
+            return self.init_modified_row_minimum_lanes::<L>();
+        }
         self.clear_basis();
         let (m, n) = (self.m, self.n);
         let n_real = n - self.dummy_col as usize;
-        // Retired columns cost +∞ through an additive mask, so the row scan is a branch-free
-        // (vectorisable) minimum; the first active column attaining it is then located.
+        // Retired columns cost +∞ through a subtracted mask (0 or −∞), so the row scan is the
+        // pricing's branch-free minimum of `c_ij − mask_j`; the first active column attaining it
+        // is then located.
         self.col_mask.clear();
         self.col_mask.resize(n, 0.0);
         let mut cols_left = n;
@@ -512,40 +742,12 @@ impl Solver {
             loop {
                 let row = &self.cost[i * n..i * n + n_real];
                 let mask = &self.col_mask[..n_real];
-                let mut lanes = [f64::INFINITY; 4];
-                let (rc, rm) = (row.chunks_exact(4), mask.chunks_exact(4));
-                let (tc, tm) = (rc.remainder(), rm.remainder());
-                for (c4, m4) in rc.zip(rm) {
-                    for l in 0..4 {
-                        let d = c4[l] + m4[l];
-                        lanes[l] = if lanes[l] < d { lanes[l] } else { d };
-                    }
-                }
-                let m01 = if lanes[1] < lanes[0] { lanes[1] } else { lanes[0] };
-                let m23 = if lanes[3] < lanes[2] { lanes[3] } else { lanes[2] };
-                let mut bc = if m23 < m01 { m23 } else { m01 };
-                for (&c, &mk) in tc.iter().zip(tm) {
-                    let d = c + mk;
-                    bc = if d < bc { d } else { bc };
-                }
+                let bc = row_min_minus::<L>(row, mask);
+                // c − mask == bc (finite) exactly when the column is active and c == bc.
                 let bj = if bc == f64::INFINITY {
                     n - 1 // only the dummy is left
                 } else {
-                    // c + mask == bc (finite) exactly when the column is active and c == bc:
-                    // find the chunk of four holding it branch-free, then the lane.
-                    let mut bj = NONE;
-                    for (k, (c4, m4)) in row.chunks_exact(4).zip(mask.chunks_exact(4)).enumerate() {
-                        let hit = (c4[0] + m4[0] == bc) | (c4[1] + m4[1] == bc) | (c4[2] + m4[2] == bc) | (c4[3] + m4[3] == bc);
-                        if hit {
-                            bj = 4 * k + (0..4).position(|l| c4[l] + m4[l] == bc).unwrap_or(0);
-                            break;
-                        }
-                    }
-                    if bj == NONE {
-                        let base = row.len() - tc.len();
-                        bj = tc.iter().zip(tm).position(|(&c, &mk)| c + mk == bc).map_or(n - 1, |t| base + t);
-                    }
-                    bj
+                    locate_equal::<L>(row, mask, bc, n - 1)
                 };
                 if self.allocate(i, bj, m - i, cols_left) {
                     if m - i == 1 && cols_left == 1 {
@@ -553,8 +755,46 @@ impl Solver {
                     }
                     break;
                 }
-                self.col_mask[bj] = f64::INFINITY;
+                self.col_mask[bj] = f64::NEG_INFINITY;
                 cols_left -= 1;
+            }
+        }
+    }
+
+    /// Modified row-minimum rule (no dummy line): the active rows in turn, round-robin, each
+    /// visit allocating at the row's cheapest active column and retiring the row or the column.
+    /// Every step retires one line (both on the last cell), so the basis is a spanning tree of
+    /// m+n−1 cells as with the plain rule.
+    #[inline(always)]
+    fn init_modified_row_minimum_lanes<const L: usize>(&mut self) {
+        debug_assert!(!self.dummy_row && !self.dummy_col);
+        self.clear_basis();
+        let (m, n) = (self.m, self.n);
+        self.col_mask.clear();
+        self.col_mask.resize(n, 0.0);
+        self.row_on.clear();
+        self.row_on.resize(m, true);
+        let (mut rows_left, mut cols_left) = (m, n);
+        loop {
+            for i in 0..m {
+                if !self.row_on[i] {
+                    continue;
+                }
+                let row = &self.cost[i * n..(i + 1) * n];
+                let mask = &self.col_mask[..n];
+                let bc = row_min_minus::<L>(row, mask);
+                let bj = locate_equal::<L>(row, mask, bc, n - 1);
+                let last = rows_left == 1 && cols_left == 1;
+                if self.allocate(i, bj, rows_left, cols_left) {
+                    self.row_on[i] = false;
+                    rows_left -= 1;
+                } else {
+                    self.col_mask[bj] = f64::NEG_INFINITY;
+                    cols_left -= 1;
+                }
+                if last {
+                    return;
+                }
             }
         }
     }
@@ -695,15 +935,31 @@ impl Solver {
     fn build_tree(&mut self) -> bool {
         let m = self.m;
         let nodes = m + self.n;
-        if self.adjl.len() < nodes {
-            self.adjl.resize_with(nodes, Vec::new);
+        // Adjacency of the basis cells per node, compressed (counting sort by node; each node's
+        // cells in increasing index order).
+        let cells = self.e_row.len();
+        let (start, adj) = (&mut self.adj_start, &mut self.adj);
+        start.clear();
+        start.resize(nodes + 1, 0);
+        for k in 0..cells {
+            start[self.e_row[k] + 1] += 1;
+            start[m + self.e_col[k] + 1] += 1;
         }
-        for l in &mut self.adjl[..nodes] {
-            l.clear();
+        for v in 0..nodes {
+            start[v + 1] += start[v];
         }
-        for k in 0..self.e_row.len() {
-            self.adjl[self.e_row[k]].push(k);
-            self.adjl[m + self.e_col[k]].push(k);
+        adj.clear();
+        adj.resize(2 * cells, 0);
+        // `fill[v]` = next free slot of node v (kept in the DFS stack buffer, unused until then).
+        let fill = &mut self.stack;
+        fill.clear();
+        fill.extend_from_slice(&start[..nodes]);
+        for k in 0..cells {
+            let (r, c) = (self.e_row[k], m + self.e_col[k]);
+            adj[fill[r]] = k;
+            fill[r] += 1;
+            adj[fill[c]] = k;
+            fill[c] += 1;
         }
         for v in [&mut self.parent, &mut self.pedge, &mut self.thread, &mut self.rev_thread, &mut self.last, &mut self.succ] {
             v.clear();
@@ -713,7 +969,7 @@ impl Solver {
         self.pot.resize(nodes, 0.0);
         self.parent[0] = 0;
         // Depth-first from the root; the pop order of the stack is a preorder.
-        let (adjl, e_row, e_col, e_cost) = (&self.adjl, &self.e_row[..], &self.e_col[..], &self.e_cost[..]);
+        let (adj_start, adj, e_row, e_col, e_cost) = (&self.adj_start[..], &self.adj[..], &self.e_row[..], &self.e_col[..], &self.e_cost[..]);
         let (parent, pedge, pot) = (&mut self.parent[..], &mut self.pedge[..], &mut self.pot[..]);
         let order = &mut self.path_a;
         order.clear();
@@ -723,7 +979,7 @@ impl Solver {
         while let Some(v) = stack.pop() {
             order.push(v);
             let (pe, pv) = (pedge[v], pot[v]);
-            for &k in &adjl[v] {
+            for &k in &adj[adj_start[v]..adj_start[v + 1]] {
                 if k == pe {
                     continue;
                 }
@@ -755,6 +1011,16 @@ impl Solver {
             let v = order[t];
             self.last[v] = order[t + self.succ[v] - 1];
         }
+        // The pivot's path and stem buffers: written by index, never longer than the node count.
+        for v in [&mut self.path_a, &mut self.path_b, &mut self.stack] {
+            v.resize(nodes, 0);
+        }
+        // One scratch slot past the nodes for the re-hang's branch-free links.
+        self.thread.push(NONE);
+        self.rev_thread.push(NONE);
+        self.sign_bit.clear();
+        self.sign_bit.resize(m, 0);
+        self.sign_bit.resize(nodes, 1 << 63);
         true
     }
 
@@ -768,7 +1034,7 @@ impl Solver {
         for _ in 0..nodes {
             order.push(v);
             v = self.thread[v];
-            if self.rev_thread[v] != *order.last().unwrap() {
+            if v >= nodes || self.rev_thread[v] != *order.last().unwrap() {
                 return false;
             }
         }
@@ -815,43 +1081,77 @@ impl Solver {
     fn pivot(&mut self, i: usize, j: usize, bland: bool) -> f64 {
         let (m, n) = (self.m, self.n);
         let (mut a, mut b) = (i, m + j);
-        self.path_a.clear();
-        self.path_b.clear();
+        // The paths live in buffers of `nodes` entries (sized by `build_tree`; a path never
+        // repeats a node), written by index: no capacity checks in the climb.
+        let (pa, pb) = (&mut self.path_a[..], &mut self.path_b[..]);
+        let (mut la, mut lb) = (0, 0);
         while a != b {
             // A node's ancestors have strictly larger subtrees, so the smaller one is not the join.
-            if at(&self.succ, a) < at(&self.succ, b) {
-                self.path_a.push(a);
-                a = at(&self.parent, a);
-            } else {
-                self.path_b.push(b);
-                b = at(&self.parent, b);
-            }
+            // Branch-free step (the side is data-dependent and mispredicts as a branch): both
+            // ends are written, only the climbing side's length and node advance.
+            let up_a = at(&self.succ, a) < at(&self.succ, b);
+            *at_mut(pa, la) = a;
+            *at_mut(pb, lb) = b;
+            let (pa_a, pa_b) = (at(&self.parent, a), at(&self.parent, b));
+            la += up_a as usize;
+            lb += !up_a as usize;
+            a = std::hint::select_unpredictable(up_a, pa_a, a);
+            b = std::hint::select_unpredictable(up_a, b, pa_b);
         }
         // Cells at even positions from either end lose flow; the minimum of them blocks.
         let mut theta = f64::INFINITY;
         let mut u_out = NONE;
-        let mut leave_key = NONE;
         let mut leave_on_a = false;
-        for (side, path) in [&self.path_a, &self.path_b].into_iter().enumerate() {
-            for &v in path.iter().step_by(2) {
-                let k = at(&self.pedge, v);
-                let f = at(&self.e_flow, k);
-                let key = at(&self.e_row, k) * n + at(&self.e_col, k);
-                if f < theta || (bland && f == theta && key < leave_key) {
-                    theta = f;
-                    u_out = v;
-                    leave_key = key;
-                    leave_on_a = side == 0;
+        if bland {
+            // Ties broken by the lowest cell index (Bland's rule).
+            let mut leave_key = NONE;
+            for (side, path) in [&pa[..la], &pb[..lb]].into_iter().enumerate() {
+                for &v in path.iter().step_by(2) {
+                    let k = at(&self.pedge, v);
+                    let f = at(&self.e_flow, k);
+                    let key = at(&self.e_row, k) * n + at(&self.e_col, k);
+                    if f < theta || (f == theta && key < leave_key) {
+                        theta = f;
+                        u_out = v;
+                        leave_key = key;
+                        leave_on_a = side == 0;
+                    }
                 }
             }
+        } else {
+            // First strict minimum, path a before path b, by selects (the comparisons are
+            // data-dependent and mispredict as branches).
+            let mut t = 0;
+            while t < la {
+                let v = at(pa, t);
+                let f = at(&self.e_flow, at(&self.pedge, v));
+                let better = f < theta;
+                theta = std::hint::select_unpredictable(better, f, theta);
+                u_out = std::hint::select_unpredictable(better, v, u_out);
+                t += 2;
+            }
+            leave_on_a = u_out != NONE;
+            let mut t = 0;
+            while t < lb {
+                let v = at(pb, t);
+                let f = at(&self.e_flow, at(&self.pedge, v));
+                let better = f < theta;
+                theta = std::hint::select_unpredictable(better, f, theta);
+                u_out = std::hint::select_unpredictable(better, v, u_out);
+                leave_on_a &= !better;
+                t += 2;
+            }
         }
-        for path in [&self.path_a, &self.path_b] {
-            for (t, &v) in path.iter().enumerate() {
-                let k = at(&self.pedge, v);
-                if t % 2 == 0 {
-                    *at_mut(&mut self.e_flow, k) = (at(&self.e_flow, k) - theta).max(0.0);
-                } else {
-                    *at_mut(&mut self.e_flow, k) += theta;
+        if theta > 0.0 {
+            for path in [&pa[..la], &pb[..lb]] {
+                for (t, &v) in path.iter().enumerate() {
+                    let k = at(&self.pedge, v);
+                    let f = at_mut(&mut self.e_flow, k);
+                    if t % 2 == 0 {
+                        *f = (*f - theta).max(0.0);
+                    } else {
+                        *f += theta;
+                    }
                 }
             }
         }
@@ -868,31 +1168,54 @@ impl Solver {
         self.rehang(u_out, q, p, leave, a);
         // Potentials of S: q's new value fixes the shift for all of S.
         let delta = c_in - at(&self.pot, p) - at(&self.pot, q);
-        let d_row: f64 = if q < m { delta } else { -delta };
+        // Rows of S shift by +δ when q is a row, by −δ when q is a column (sign bit from the
+        // node table: a branch here mispredicts).
+        let d_row = f64::from_bits(delta.to_bits() ^ at(&self.sign_bit, q));
         // Potentials are fixed only up to that shift, so shift whichever side is smaller: S
         // (its preorder segment q..last[q]) or the rest of the tree by −δ (the remaining arc of
         // the cyclic thread); reduced costs are the same either way.
-        let (thread, pot) = (&self.thread[..], &mut self.pot[..]);
+        let (thread, rev_thread, pot, sign_bit) = (&self.thread[..], &self.rev_thread[..], &mut self.pot[..], &self.sign_bit[..]);
         let nodes = m + n;
-        let (mut v, stop, d_row) = if 2 * at(&self.succ, q) <= nodes {
-            (q, at(&self.last, q), d_row)
+        let s_size = at(&self.succ, q);
+        let (first, last, count, d_row) = if 2 * s_size <= nodes {
+            (q, at(&self.last, q), s_size, d_row)
         } else {
-            (at(thread, at(&self.last, q)), at(&self.rev_thread, q), -d_row)
+            (at(thread, at(&self.last, q)), at(&self.rev_thread, q), nodes - s_size, -d_row)
         };
-        // Bounded by the node count so that even a (never observed) broken thread cannot hang
-        // a live loop; the verifying solve would then report the inconsistency.
-        debug_assert!(thread.len() >= nodes && pot.len() >= nodes);
-        for _ in 0..nodes {
+        // The side is a run of `count` consecutive preorder nodes from `first` to `last`; it is
+        // walked from both ends at once (thread forwards, reverse thread backwards): two
+        // independent chains of dependent loads instead of one twice as long. The count comes
+        // from the subtree sizes, so the walk is bounded by the node count even if the thread
+        // were broken (never observed; the verifying solve would report it).
+        debug_assert!(count >= 1 && count <= nodes);
+        debug_assert!(thread.len() >= nodes && rev_thread.len() >= nodes && pot.len() >= nodes && sign_bit.len() >= nodes);
+        let (mut f, mut b) = (first, last);
+        // Sign flip for column nodes by XOR with the node's sign bit from a table (a row/column
+        // test here compiles to a branch that mispredicts).
+        let shift = |pot: &mut [f64], v: usize| {
             debug_assert!(v < nodes);
-            // SAFETY: the thread is a permutation of 0..nodes (built by `build_tree`, kept by
-            // `rehang`; checked after every pivot when verifying), and both slices hold ≥ nodes.
+            // SAFETY: v is a node (< nodes): the thread is a permutation of 0..nodes (built by
+            // `build_tree`, kept by `rehang`; checked after every pivot when verifying), and
+            // all slices hold ≥ nodes.
             unsafe {
-                *pot.get_unchecked_mut(v) += if v < m { d_row } else { -d_row };
-                if v == stop {
-                    break;
-                }
-                v = *thread.get_unchecked(v);
+                let flip = *sign_bit.get_unchecked(v);
+                *pot.get_unchecked_mut(v) += f64::from_bits(d_row.to_bits() ^ flip);
             }
+        };
+        for _ in 0..count / 2 {
+            shift(pot, f);
+            shift(pot, b);
+            f = at(thread, f);
+            b = at(rev_thread, b);
+        }
+        // The middle node of an odd run, reached by both walks; for an even run `f` is the node
+        // after the run and gets +0.0 (a no-op), which avoids a mispredicted branch.
+        let odd = count % 2 == 1;
+        // SAFETY: f is a node (< nodes), as above.
+        unsafe {
+            let flip = *sign_bit.get_unchecked(f);
+            let d = std::hint::select_unpredictable(odd, d_row, 0.0);
+            *pot.get_unchecked_mut(f) += f64::from_bits(d.to_bits() ^ flip);
         }
         theta
     }
@@ -910,15 +1233,14 @@ impl Solver {
         *at_mut(&mut self.rev_thread, after) = before;
         let mut a = at(&self.parent, u_out);
         let mut below_join = true;
+        // The updates are unconditional writes of selected values: which ancestors change is
+        // data-dependent and mispredicts as branches.
         loop {
             below_join &= a != join;
-            if below_join {
-                *at_mut(&mut self.succ, a) -= size_s;
-            }
-            let ends_with_s = at(&self.last, a) == last_old;
-            if ends_with_s {
-                *at_mut(&mut self.last, a) = before;
-            }
+            *at_mut(&mut self.succ, a) -= size_s & (below_join as usize).wrapping_neg();
+            let last_a = at(&self.last, a);
+            let ends_with_s = last_a == last_old;
+            *at_mut(&mut self.last, a) = std::hint::select_unpredictable(ends_with_s, before, last_a);
             // Above the join only the chain of segments that ended with S can change.
             if (!below_join && !ends_with_s) || a == 0 {
                 break;
@@ -928,46 +1250,49 @@ impl Solver {
         // 2. Re-root S at q. Stem x0 = q, x1 = parent(x0), ..., xk = u_out. New preorder of S:
         //    seg(x0), then for each i ≥ 1 the part of seg(x_i) before seg(x_{i−1}) and the part
         //    after it. Read everything first (the relinking overwrites thread entries).
-        let stem = &mut self.stack;
-        stem.clear();
+        // Buffers of `nodes` entries (sized by `build_tree`; the stem is a path), written by index.
+        let stem = &mut self.stack[..];
+        let mut len = 0;
         let mut x = q;
         loop {
-            stem.push(x);
+            *at_mut(stem, len) = x;
+            len += 1;
             if x == u_out {
                 break;
             }
             x = at(&self.parent, x);
         }
-        let k = stem.len() - 1;
-        let (a_ends, b_starts) = (&mut self.path_a, &mut self.path_b);
-        a_ends.clear();
-        b_starts.clear();
+        let k = len - 1;
+        let (a_ends, b_starts) = (&mut self.path_a[..], &mut self.path_b[..]);
         for t in 1..=k {
-            let prev = stem[t - 1];
-            a_ends.push(at(&self.rev_thread, prev));
-            b_starts.push(at(&self.thread, at(&self.last, prev)));
+            let prev = at(stem, t - 1);
+            *at_mut(a_ends, t - 1) = at(&self.rev_thread, prev);
+            *at_mut(b_starts, t - 1) = at(&self.thread, at(&self.last, prev));
         }
         let mut tail = at(&self.last, q); // end of the new sequence so far
+        let scratch = self.m + self.n;
         for t in 1..=k {
-            let (xi, prev) = (stem[t], stem[t - 1]);
-            let (a_end, b_start) = (a_ends[t - 1], b_starts[t - 1]);
+            let (xi, prev) = (at(stem, t), at(stem, t - 1));
+            let (a_end, b_start) = (at(a_ends, t - 1), at(b_starts, t - 1));
             let (prev_last, xi_last) = (at(&self.last, prev), at(&self.last, xi));
             // Piece A: xi .. a_end (starts at xi itself).
             *at_mut(&mut self.thread, tail) = xi;
             *at_mut(&mut self.rev_thread, xi) = tail;
             tail = a_end;
-            // Piece B: b_start .. xi_last, empty when prev's segment ends xi's.
-            if prev_last != xi_last {
-                *at_mut(&mut self.thread, tail) = b_start;
-                *at_mut(&mut self.rev_thread, b_start) = tail;
-                tail = xi_last;
-            }
+            // Piece B: b_start .. xi_last, empty when prev's segment ends xi's. Linked without a
+            // branch: an empty piece writes its links into the scratch slot at index `nodes`.
+            let has_b = prev_last != xi_last;
+            let (from, to) = (std::hint::select_unpredictable(has_b, tail, scratch), std::hint::select_unpredictable(has_b, b_start, scratch));
+            *at_mut(&mut self.thread, from) = b_start;
+            *at_mut(&mut self.rev_thread, to) = tail;
+            tail = std::hint::select_unpredictable(has_b, xi_last, tail);
         }
         // Sizes, subtree ends, parents and parent edges along the stem (old values read first).
         let mut prev_succ_old = 0;
         let mut prev_pedge_old = edge;
         let mut prev_node = p;
-        for &x in &stem[..=k] {
+        for t in 0..=k {
+            let x = at(stem, t);
             let (s_old, pe_old) = (at(&self.succ, x), at(&self.pedge, x));
             *at_mut(&mut self.succ, x) = size_s - prev_succ_old;
             *at_mut(&mut self.last, x) = tail;
@@ -987,13 +1312,10 @@ impl Solver {
         let mut below_join = true;
         loop {
             below_join &= a != join;
-            if below_join {
-                *at_mut(&mut self.succ, a) += size_s;
-            }
-            let ends_with_p = at(&self.last, a) == p;
-            if ends_with_p {
-                *at_mut(&mut self.last, a) = tail;
-            }
+            *at_mut(&mut self.succ, a) += size_s & (below_join as usize).wrapping_neg();
+            let last_a = at(&self.last, a);
+            let ends_with_p = last_a == p;
+            *at_mut(&mut self.last, a) = std::hint::select_unpredictable(ends_with_p, tail, last_a);
             if (!below_join && !ends_with_p) || a == 0 {
                 break;
             }
@@ -1001,81 +1323,89 @@ impl Solver {
         }
     }
 
+    /// Rows per pricing block: about sqrt(m·n) cells, four times that for the AVX-512 kernel,
+    /// which prices a cell for about half the instructions of the others: fewer pivots (205
+    /// instead of 274 on random 2-D 64-point pairs) for the same pricing time.
+    fn rows_per_block_for(isa: Isa, m: usize, n: usize) -> usize {
+        let block_cells = ((m * n) as f64).sqrt().max(16.0) as usize;
+        let factor = if isa.is_wide() { 4 } else { 1 };
+        (factor * block_cells / n).max(1)
+    }
+
     /// Block search for an entering cell: the most negative reduced cost within the first group
     /// of rows (resuming after the last group searched) that contains one below `-tol`.
+    /// Runs the widest vector kernel the CPU has (all of them find the same cell).
     fn price_block(&mut self, tol: f64) -> Option<(usize, usize)> {
+        match self.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX-512F.
+            Isa::Avx512 => unsafe { self.price_block_avx512(tol) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Isa::detect` chose this kernel only if the CPU has AVX2.
+            Isa::Avx2 => unsafe { self.price_block_avx2(tol) },
+            _ => self.price_block_lanes::<4>(tol),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn price_block_avx2(&mut self, tol: f64) -> Option<(usize, usize)> {
+        self.price_block_lanes::<4>(tol)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f")]
+    unsafe fn price_block_avx512(&mut self, tol: f64) -> Option<(usize, usize)> {
+        self.price_block_lanes::<8>(tol)
+    }
+
+    /// [`Self::price_block`] with `L` independent minimum lanes (one vector register of the
+    /// target ISA), inlined into each ISA's kernel.
+    #[inline(always)]
+    fn price_block_lanes<const L: usize>(&mut self, tol: f64) -> Option<(usize, usize)> {
         let (m, n) = (self.m, self.n);
         let rows_per_block = self.rows_per_block;
         let (us, vs) = self.pot.split_at(m);
         let vs = &vs[..n];
         let cost = &self.cost[..m * n];
+        // Per row only its minimum of c_ij − v_j is computed (branch-free and independent of
+        // the other rows, so consecutive rows overlap in the pipeline); the best row of the
+        // block is kept by selects, and its column is located once, after the block.
         let mut best = -tol;
-        let mut cell = None;
-        let mut i = self.price_row % m;
+        let mut best_row = NONE;
+        let mut best_cmin = 0.0;
+        // `price_row` < m: reset to 0 per solve, then always a wrapped row index.
+        let mut i = self.price_row;
+        debug_assert!(i < m);
         let mut in_block = 0;
         for _ in 0..m {
-            let u = us[i];
             let row = &cost[i * n..(i + 1) * n];
-            // Branch-free row minimum of c_ij − v_j first (vectorisable; u_i is constant along
-            // the row, so it is subtracted once); locate it only when it improves.
-            let mut lanes = [f64::INFINITY; 4];
-            let (rc, rv) = (row.chunks_exact(4), vs.chunks_exact(4));
-            let (tc, tv) = (rc.remainder(), rv.remainder());
-            // The running minimum is the first operand, so the select maps onto MINPD in place
-            // (no register copies per chunk).
-            for (c4, v4) in rc.zip(rv) {
-                for l in 0..4 {
-                    let d = c4[l] - v4[l];
-                    lanes[l] = if lanes[l] < d { lanes[l] } else { d };
-                }
-            }
-            // Plain comparisons (costs and potentials are finite; no NaN handling needed).
-            let m01 = if lanes[1] < lanes[0] { lanes[1] } else { lanes[0] };
-            let m23 = if lanes[3] < lanes[2] { lanes[3] } else { lanes[2] };
-            let mut cmin = if m23 < m01 { m23 } else { m01 };
-            for (&c, &v) in tc.iter().zip(tv) {
-                let d = c - v;
-                cmin = if d < cmin { d } else { cmin };
-            }
-            let rmin = cmin - u;
-            if rmin < best {
-                best = rmin;
-                // Locate the minimum (its first column, as a plain scan would): only the lanes
-                // that attain it can hold it, each scanned with stride 4; the remainder last.
-                let body = row.len() - tc.len();
-                let mut j = NONE;
-                for (l, &lane) in lanes.iter().enumerate() {
-                    if lane == cmin {
-                        let mut t = l;
-                        while t < body && t < j {
-                            if row[t] - vs[t] == cmin {
-                                j = t;
-                                break;
-                            }
-                            t += 4;
-                        }
-                    }
-                }
-                if j == NONE {
-                    let base = row.len() - tc.len();
-                    j = base + tc.iter().zip(tv).position(|(&c, &v)| c - v == cmin).unwrap_or(0);
-                }
-                cell = Some((i, j));
-            }
+            let cmin = row_min_minus::<L>(row, vs);
+            let rmin = cmin - us[i];
+            let better = rmin < best;
+            best = std::hint::select_unpredictable(better, rmin, best);
+            best_row = std::hint::select_unpredictable(better, i, best_row);
+            best_cmin = std::hint::select_unpredictable(better, cmin, best_cmin);
             i += 1;
             if i == m {
                 i = 0;
             }
             in_block += 1;
             if in_block == rows_per_block {
-                if cell.is_some() {
+                if best_row != NONE {
                     break;
                 }
                 in_block = 0;
             }
         }
         self.price_row = i;
-        cell
+        if best_row == NONE {
+            return None;
+        }
+        // The first column attaining the row minimum (as a plain scan would choose).
+        let row = &cost[best_row * n..(best_row + 1) * n];
+        let j = locate_equal::<L>(row, vs, best_cmin, 0);
+        Some((best_row, j))
     }
 
     /// Bland's rule: the lowest-index cell with a negative reduced cost.
@@ -1127,8 +1457,7 @@ impl Solver {
         self.iterations = 0;
         self.bland_pivots = 0;
         self.price_row = 0;
-        let block_cells = ((m * n) as f64).sqrt().max(16.0) as usize;
-        self.rows_per_block = (block_cells / n).max(1);
+        self.rows_per_block = Self::rows_per_block_for(self.isa, m, n);
         // A north-west-corner basis is a staircase: potentials follow in one pass without building
         // the tree, which is only built if the optimality test finds an entering cell.
         let mut tree_ready = false;

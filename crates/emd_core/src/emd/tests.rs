@@ -274,6 +274,18 @@ proptest! {
         let d_row = Solver::with_initial_basis(InitialBasis::RowMinimum).emd(&wa, &wb, g).unwrap();
         let d_vogel = Solver::with_initial_basis(InitialBasis::Vogel).emd(&wa, &wb, g).unwrap();
         prop_assert!((d_row - d_vogel).abs() <= 1e-9 * d_row.max(1e-3), "{} vs {}", d_row, d_vogel);
+        // The modified row minimum, with the tree checked after every pivot, balanced and not
+        // (unequal masses fall back to the plain rule).
+        for k in [1.0, 1.7] {
+            let wb = rescale(&wb, wa.iter().sum::<f64>() * k);
+            let d_plain = Solver::with_initial_basis(InitialBasis::RowMinimum).emd(&wa, &wb, g).unwrap();
+            let mut s = Solver::with_initial_basis(InitialBasis::ModifiedRowMinimum).verify_optimality(true);
+            let d_mod = s.emd(&wa, &wb, g).unwrap();
+            prop_assert!(rel(d_mod, d_plain) < 1e-9, "k={}: {} vs {}", k, d_mod, d_plain);
+            let mut f = Vec::new();
+            s.flow_into(&mut f);
+            check_flow(&f, &wa, &wb);
+        }
     }
 }
 
@@ -369,6 +381,38 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    /// Every kernel set this CPU runs (portable, AVX2, AVX-512: cost matrix, row-minimum basis,
+    /// pricing; lengths up to 70 leave remainders for 4 and 8 lanes) computes the same costs
+    /// bit for bit and reaches the same optimum with the tree checked after every pivot; kernels
+    /// with the same block size choose the same entering cells (same pivot count).
+    #[test]
+    fn pricing_kernels_agree(
+        (pa, wa) in prop_oneof![sig2d(70), lattice2d(9)],
+        (pb, wb) in prop_oneof![sig2d(70), lattice2d(9)],
+        k in prop_oneof![Just(1.0f64), 0.5f64..2.0],
+    ) {
+        let wb = rescale(&wb, wa.iter().sum::<f64>() * k);
+        let g = pts(&pa, &pb, 2);
+        let mut s = Solver::new().verify_optimality(true);
+        s.isa_override = Some(Isa::Portable);
+        let (d0, it0) = (s.emd(&wa, &wb, g).unwrap(), s.iterations());
+        let cost0 = s.cost[..s.m * s.n].to_vec();
+        for isa in Isa::runnable() {
+            s.isa_override = Some(isa);
+            let d = s.emd(&wa, &wb, g).unwrap();
+            // The vector cost kernels compute the same bits as the portable one.
+            prop_assert!(s.cost[..s.m * s.n].iter().zip(&cost0).all(|(x, y)| x.to_bits() == y.to_bits()), "{:?}", isa);
+            prop_assert!(rel(d, d0) < 1e-12, "{:?}: {} vs portable {}", isa, d, d0);
+            if s.rows_per_block == Solver::rows_per_block_for(Isa::Portable, s.m, s.n) {
+                prop_assert_eq!(s.iterations(), it0, "{:?}", isa);
+            }
+        }
+    }
+}
+
 fn lattice2d(max_side: usize) -> impl Strategy<Value = (Vec<f64>, Vec<f64>)> {
     // Integer lattice points with small integer weights: many equal costs and degenerate pivots.
     (1..=max_side, 1..=max_side, prop::collection::vec(0u32..3, 1..64)).prop_map(|(w, h, ws)| {
@@ -400,5 +444,34 @@ proptest! {
         prop_assert_eq!(d, Solver::new().verify_optimality(false).emd(&wa, &wb, pts(&pa, &pb, 2)).unwrap());
         let d_bland = Solver::new().bland_only(true).emd(&wa, &wb, pts(&pa, &pb, 2)).unwrap();
         prop_assert!(rel(d, d_bland) < 1e-9, "{} vs Bland {}", d, d_bland);
+    }
+}
+
+/// The column locators (portable with 4 and 8 lanes, AVX-512 bit masks when the CPU has it) find
+/// the first column attaining a value, across chunk and 64-column boundaries, and return the
+/// fallback when no column does.
+#[test]
+fn column_locators_agree() {
+    for n in [1usize, 3, 7, 8, 9, 63, 64, 65, 72, 127, 128, 130] {
+        let row: Vec<f64> = (0..n).map(|j| ((j * 37) % 11) as f64).collect();
+        let sub: Vec<f64> = (0..n).map(|j| ((j * 5) % 3) as f64 * 0.5).collect();
+        for t in 0..n {
+            let target = row[t] - sub[t];
+            let want = (0..n).position(|j| row[j] - sub[j] == target).unwrap();
+            assert_eq!(first_equal::<4>(&row, &sub, target, NONE), want, "n={n} t={t}");
+            assert_eq!(first_equal::<8>(&row, &sub, target, NONE), want, "n={n} t={t}");
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has AVX-512F (checked above).
+                assert_eq!(unsafe { first_equal_avx512(&row, &sub, target, NONE) }, want, "n={n} t={t}");
+            }
+        }
+        assert_eq!(first_equal::<4>(&row, &sub, -1e9, 77), 77);
+        assert_eq!(first_equal::<8>(&row, &sub, -1e9, 77), 77);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: as above.
+            assert_eq!(unsafe { first_equal_avx512(&row, &sub, -1e9, 77) }, 77);
+        }
     }
 }
