@@ -1,6 +1,7 @@
-"""Session bags (rosbag2 MCAP): round trip, crash safety, the replay command."""
+"""Session bags (rosbag2 MCAP): round trip (H.264 and JPEG frames), Foxglove annotations, crash
+safety, the replay command and its annotated video."""
 
-from __future__ import annotations
+# No ``from __future__ import annotations``: the cyclonedds structs below need real annotations.
 
 import math
 import os
@@ -14,7 +15,8 @@ import numpy as np
 import pytest
 
 from gazeintent.sources.standin import card_image
-from gazeintent.recording import BagReader, BagWriter, Detections, main as replay_main, replay_bag, add_arguments
+from gazeintent.recording import (BagReader, BagWriter, Detections, H264Decoder, TOPICS, add_arguments,
+                                  main as replay_main, make_typestore, replay_bag)
 from gazeintent.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
 pytestmark = pytest.mark.timeout(120)
@@ -49,30 +51,38 @@ def _assert_same(written: list, read: list) -> None:
         if isinstance(a, Frame):
             assert (a.timestamp, a.index) == (b.timestamp, b.index)
             assert b.image.shape == a.image.shape
-            assert np.abs(b.image.astype(int) - a.image).mean() < 6.0  # JPEG
+            assert np.abs(b.image.astype(int) - a.image).mean() < 6.0  # lossy (JPEG / H.264)
         else:
             assert a == b
 
 
-def test_round_trip(tmp_path: Path) -> None:
+@pytest.mark.parametrize("video", ["h264", "jpeg"])
+def test_round_trip(tmp_path: Path, video: str) -> None:
     items = _session()
     bag = tmp_path / "session"
-    with BagWriter(bag, flush_interval=0.05) as w:
+    with BagWriter(bag, flush_interval=0.05, video=video) as w:  # type: ignore[arg-type]
         for it in items:
             w.write(it)
     _assert_same(items, list(replay_bag(bag)))
     topics = BagReader(bag).topics()
-    assert topics["/gazeintent/gaze"] == 400 and topics["/gazeintent/world/image/compressed"] == 58
+    image_topic = TOPICS["video" if video == "h264" else "frame"][0]
+    assert topics["/gazeintent/gaze"] == 400 and topics[image_topic] == 58
+    assert topics["/gazeintent/world/annotations"] == 58
+    assert TOPICS["frame" if video == "h264" else "video"][0] not in topics
     # no frames requested: the rest is identical
     assert [i for i in items if not isinstance(i, Frame)] == list(replay_bag(bag, frames=False))
+    # times and indices without decoding
+    assert [(i.timestamp, i.index) for i in BagReader(bag, decode=False) if isinstance(i, Frame)] == \
+        [(i.timestamp, i.index) for i in items if isinstance(i, Frame)]
 
 
-def test_bag_is_standard_rosbag2_with_embedded_schemas(tmp_path: Path) -> None:
+@pytest.mark.parametrize("video", ["h264", "jpeg"])
+def test_bag_is_standard_rosbag2_with_embedded_schemas(tmp_path: Path, video: str) -> None:
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "s"
     written = _session()[:60]
-    with BagWriter(bag) as w:
+    with BagWriter(bag, video=video) as w:  # type: ignore[arg-type]
         for it in written:
             w.write(it)
     assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "s_0.mcap"]
@@ -80,10 +90,21 @@ def test_bag_is_standard_rosbag2_with_embedded_schemas(tmp_path: Path) -> None:
     with AnyReader([bag]) as r:
         types = {c.topic: c.msgtype for c in r.connections}
         msgs = [(c.topic, r.deserialize(raw, c.msgtype)) for c, _, raw in r.messages()]
-    assert types["/gazeintent/world/image/compressed"] == "sensor_msgs/msg/CompressedImage"
     assert types["/gazeintent/detections"] == "gazeintent_msgs/msg/DetectionArray"
-    images = [m for t, m in msgs if t == "/gazeintent/world/image/compressed"]
-    assert images and all(m.format == "jpeg" and m.header.frame_id == "world_camera" for m in images)
+    assert types["/gazeintent/world/annotations"] == "foxglove_msgs/msg/ImageAnnotations"
+    if video == "jpeg":
+        assert types["/gazeintent/world/image/compressed"] == "sensor_msgs/msg/CompressedImage"
+        images = [m for t, m in msgs if t == "/gazeintent/world/image/compressed"]
+        assert images and all(m.format == "jpeg" and m.header.frame_id == "world_camera" for m in images)
+    else:
+        assert types["/gazeintent/world/video"] == "foxglove_msgs/msg/CompressedVideo"
+        videos = [m for t, m in msgs if t == "/gazeintent/world/video"]
+        assert videos and all(m.format == "h264" and m.frame_id == "world_camera" for m in videos)
+    ann = [m for t, m in msgs if t == "/gazeintent/world/annotations"]
+    # the first frame comes before any box; later ones carry the two boxes as closed polygons
+    assert not any(p.type == 2 for p in ann[0].points)
+    loops = [p for p in ann[-1].points if p.type == 2]
+    assert len(loops) == 2 and [(q.x, q.y) for q in loops[0].points] == [(1.5, 2.5), (30.0, 2.5), (30.0, 40.0), (1.5, 40.0)]
     dets = [m for t, m in msgs if t == "/gazeintent/detections"]
     assert dets[0].detections[0].label == "cup" and dets[0].detections[1].track_id == -1
     gaze = [m for t, m in msgs if t == "/gazeintent/gaze"]
@@ -160,3 +181,300 @@ def test_replay_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "blink_onset" in out and "SELECTED track 7 (cup), closure 0.60 s" in out
     assert png.stat().st_size > 10_000
     assert replay_main(parser.parse_args([str(tmp_path / "none")])) == 1
+
+
+# -- H.264 frames --------------------------------------------------------------------------
+
+def _nal_types(data: bytes) -> list[int]:
+    """NAL unit types of an Annex B byte stream (start codes 00 00 01 / 00 00 00 01)."""
+    out, i = [], 0
+    while (j := data.find(b"\x00\x00\x01", i)) >= 0:
+        out.append(data[j + 3] & 0x1F)
+        i = j + 3
+    return out
+
+
+def test_h264_every_split_starts_with_a_keyframe_and_decodes_alone(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "v"
+    frames = [Frame(10.0 + i / 30, i, card_image(96, 64, i)) for i in range(45)]
+    with BagWriter(bag, flush_interval=1000.0) as w:  # splits made by hand: every 10 frames
+        for f in frames:
+            w.write(f)
+            if f.index % 10 == 9:
+                w.flush()
+    splits = sorted(bag.glob("*.mcap"))
+    assert len(splits) == 5
+    store = make_typestore()
+    seen = 0
+    for split in splits:
+        with Reader(split) as r:  # one MCAP file on its own, without the others or metadata.yaml
+            msgs = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in r.messages()
+                    if c.topic == TOPICS["video"][0]]
+        first = _nal_types(bytes(msgs[0].data))
+        assert first[0] == 7 and 8 in first and 5 in first  # SPS, PPS, IDR slice
+        assert all(5 not in _nal_types(bytes(m.data)) for m in msgs[1:])  # the rest are P frames
+        dec = H264Decoder()  # a fresh decoder: nothing from earlier splits
+        for m in msgs:
+            (img,) = dec.decode(m.data)
+            ref = frames[seen].image
+            assert img.shape == ref.shape and np.abs(img.astype(int) - ref).mean() < 6.0
+            t = m.timestamp.sec + m.timestamp.nanosec * 1e-9
+            assert abs(t - frames[seen].timestamp) < 1e-9
+            seen += 1
+    assert seen == len(frames)
+
+
+def test_frame_rate_and_quality_settings(tmp_path: Path) -> None:
+    frames = [Frame(5.0 + i / 30, i, card_image(160, 120, i)) for i in range(90)]  # 3 s at 30 fps
+    sizes = {}
+    for name, kw in {"every": {}, "10hz": {"frame_rate": 10.0}, "crf40": {"quality": 40},
+                     "jpeg": {"video": "jpeg", "quality": 60}}.items():
+        bag = tmp_path / name
+        with BagWriter(bag, annotations=False, **kw) as w:
+            for f in frames:
+                w.write(f)
+        got = [i for i in replay_bag(bag) if isinstance(i, Frame)]
+        sizes[name] = sum(p.stat().st_size for p in bag.glob("*.mcap"))
+        if name == "10hz":
+            assert [g.index for g in got] == list(range(0, 90, 3)) and w.skipped_frames == 60
+        else:
+            assert [g.index for g in got] == list(range(90))
+        for g in got:  # exact times, the right image
+            assert g.timestamp == frames[g.index].timestamp
+            assert np.abs(g.image.astype(int) - frames[g.index].image).mean() < 8.0
+    assert sizes["10hz"] < 0.6 * sizes["every"] and sizes["crf40"] < sizes["every"]
+    with pytest.raises(ValueError, match="0..51"):
+        BagWriter(tmp_path / "x", quality=60)
+    with pytest.raises(ValueError, match="even frame sizes"):
+        with BagWriter(tmp_path / "odd") as w:
+            w.write(Frame(0.0, 0, np.zeros((9, 16, 3), np.uint8)))
+    with pytest.raises(ValueError, match="frame_rate"):
+        BagWriter(tmp_path / "y", frame_rate=0)
+
+
+def test_run_options_reach_the_writer() -> None:
+    import argparse
+
+    from gazeintent.live import add_arguments as run_arguments
+    from gazeintent.recording import bag_writer_options
+
+    parser = argparse.ArgumentParser()
+    run_arguments(parser)
+    args = parser.parse_args(["--source", "sim", "--record", "b", "--bag-video", "jpeg", "--bag-frame-rate", "10",
+                              "--bag-quality", "70"])
+    assert bag_writer_options(args) == {"video": "jpeg", "frame_rate": 10.0, "quality": 70}
+    assert bag_writer_options(parser.parse_args(["--source", "sim"])) == {"video": "h264", "frame_rate": None,
+                                                                          "quality": None}
+
+
+# -- Foxglove image annotations ------------------------------------------------------------
+# The foxglove_msgs definitions written out a second time, as cyclonedds structs (an independent
+# CDR implementation), field by field from github.com/foxglove/schemas ros2/*.msg.
+
+from dataclasses import dataclass, field  # noqa: E402
+
+from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.idl import types as t  # noqa: E402
+
+from gazeintent.robot.messages import Time  # noqa: E402
+
+
+@dataclass
+class Point2(IdlStruct, typename="foxglove_msgs.msg.dds_.Point2_"):
+    x: t.float64 = 0.0
+    y: t.float64 = 0.0
+
+
+@dataclass
+class Color(IdlStruct, typename="foxglove_msgs.msg.dds_.Color_"):
+    r: t.float64 = 0.0
+    g: t.float64 = 0.0
+    b: t.float64 = 0.0
+    a: t.float64 = 0.0
+
+
+@dataclass
+class CircleAnnotation(IdlStruct, typename="foxglove_msgs.msg.dds_.CircleAnnotation_"):
+    timestamp: Time = field(default_factory=Time)
+    position: Point2 = field(default_factory=Point2)
+    diameter: t.float64 = 0.0
+    thickness: t.float64 = 0.0
+    fill_color: Color = field(default_factory=Color)
+    outline_color: Color = field(default_factory=Color)
+
+
+@dataclass
+class PointsAnnotation(IdlStruct, typename="foxglove_msgs.msg.dds_.PointsAnnotation_"):
+    timestamp: Time = field(default_factory=Time)
+    type: t.uint8 = 0
+    points: t.sequence[Point2] = field(default_factory=list)
+    outline_color: Color = field(default_factory=Color)
+    outline_colors: t.sequence[Color] = field(default_factory=list)
+    fill_color: Color = field(default_factory=Color)
+    thickness: t.float64 = 0.0
+
+
+@dataclass
+class TextAnnotation(IdlStruct, typename="foxglove_msgs.msg.dds_.TextAnnotation_"):
+    timestamp: Time = field(default_factory=Time)
+    position: Point2 = field(default_factory=Point2)
+    text: str = ""
+    font_size: t.float64 = 0.0
+    text_color: Color = field(default_factory=Color)
+    background_color: Color = field(default_factory=Color)
+
+
+@dataclass
+class ImageAnnotations(IdlStruct, typename="foxglove_msgs.msg.dds_.ImageAnnotations_"):
+    circles: t.sequence[CircleAnnotation] = field(default_factory=list)
+    points: t.sequence[PointsAnnotation] = field(default_factory=list)
+    texts: t.sequence[TextAnnotation] = field(default_factory=list)
+
+
+@dataclass
+class CompressedVideo(IdlStruct, typename="foxglove_msgs.msg.dds_.CompressedVideo_"):
+    timestamp: Time = field(default_factory=Time)
+    frame_id: str = ""
+    data: t.sequence[t.uint8] = field(default_factory=list)
+    format: str = ""
+
+
+def _c(m: object) -> Color:
+    return Color(m.r, m.g, m.b, m.a)  # type: ignore[attr-defined]
+
+
+def _time(m: object) -> Time:
+    return Time(m.sec, m.nanosec)  # type: ignore[attr-defined]
+
+
+def _idl(m: object) -> ImageAnnotations:
+    """The rosbags ImageAnnotations message rebuilt as the cyclonedds struct."""
+    return ImageAnnotations(
+        circles=[CircleAnnotation(_time(c.timestamp), Point2(c.position.x, c.position.y), c.diameter, c.thickness,
+                                  _c(c.fill_color), _c(c.outline_color)) for c in m.circles],  # type: ignore[attr-defined]
+        points=[PointsAnnotation(_time(p.timestamp), p.type, [Point2(q.x, q.y) for q in p.points], _c(p.outline_color),
+                                 [_c(k) for k in p.outline_colors], _c(p.fill_color), p.thickness)
+                for p in m.points],  # type: ignore[attr-defined]
+        texts=[TextAnnotation(_time(x.timestamp), Point2(x.position.x, x.position.y), x.text, x.font_size,
+                              _c(x.text_color), _c(x.background_color)) for x in m.texts])  # type: ignore[attr-defined]
+
+
+def test_foxglove_annotations_bytes_round_trip_and_content(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "fox"
+    t0 = 1_765_000_000.25
+    boxes = (Detection(10.0, 20.0, 110.0, 90.0, "cup", 0.9, 41, 7), Detection(150.0, 30.0, 200.0, 80.0, "book", 0.5, 73, 9))
+    with BagWriter(bag, video="h264") as w:
+        for i in range(60):
+            ts = t0 + i * 0.005
+            w.write(GazeSample(ts, 40.0 + i, 50.0, 0.9))
+            if i == 20:
+                w.write(Detections(ts, 0, boxes))
+                w.write(Decision(ts, 7, {7: 0.125, 9: math.inf}, "emd", "cup"))
+            if i == 40:
+                w.write(Selection(ts, 7, "cup", 0.9, ts - 0.6, ts - 0.05))
+        frame_t = t0 + 59 * 0.005
+        w.write(Frame(frame_t, 3, card_image(320, 240, 3)))
+    store = make_typestore()
+    with Reader(bag) as r:
+        raws = {c.topic: (c, raw) for c, _, raw in r.messages()}
+    conn, raw = raws[TOPICS["annotations"][0]]
+    assert conn.msgtype == "foxglove_msgs/msg/ImageAnnotations"
+    m = store.deserialize_cdr(raw, conn.msgtype)
+    # the bytes are what an independent CDR implementation makes of the same values, and round-trip
+    assert bytes(raw) == _idl(m).serialize()
+    assert bytes(store.serialize_cdr(m, conn.msgtype)) == bytes(raw)
+    vconn, vraw = raws[TOPICS["video"][0]]
+    v = store.deserialize_cdr(vraw, vconn.msgtype)
+    assert bytes(vraw) == CompressedVideo(_time(v.timestamp), v.frame_id, list(bytes(v.data)), v.format).serialize()
+    # Foxglove pairs annotations with the image of the same time stamp
+    stamps = {(a.timestamp.sec, a.timestamp.nanosec) for a in [*m.circles, *m.points, *m.texts]}
+    assert stamps == {(v.timestamp.sec, v.timestamp.nanosec)}
+    assert abs(v.timestamp.sec + v.timestamp.nanosec * 1e-9 - frame_t) < 1e-6
+    # content: two box outlines (the target drawn thicker), the gaze trail, the gaze point, labels
+    loops = [p for p in m.points if p.type == 2]
+    assert [[(q.x, q.y) for q in p.points] for p in loops] == [[(b.x0, b.y0), (b.x1, b.y0), (b.x1, b.y1), (b.x0, b.y1)]
+                                                                for b in boxes]
+    assert loops[0].thickness > loops[1].thickness
+    (trail,) = [p for p in m.points if p.type == 3]
+    assert len(trail.points) == 60 and (trail.points[-1].x, trail.points[-1].y) == (99.0, 50.0)
+    assert any(abs(c.position.x - 99.0) < 1e-9 and c.diameter > 0 for c in m.circles)
+    texts = [x.text for x in m.texts]
+    assert "#7 cup d=0.125 TARGET" in texts and "#9 book d=inf" in texts
+    assert "SELECTED #7 cup" in texts
+
+
+# -- replay --video ---------------------------------------------------------------------------
+
+def _video_session(tmp_path: Path) -> tuple[Path, list]:
+    """A synthetic session with 320×240 frames: gaze sweeping right, one box, a selection."""
+    items: list = []
+    box = Detection(100.0, 60.0, 220.0, 180.0, "cup", 0.9, 41, 3)
+    for i in range(300):  # 1.5 s of 200 Hz gaze, frames at 30 fps
+        t = 50.0 + i / 200
+        items.append(GazeSample(t, 60.0 + i * 0.6, 120.0, 0.95))
+        if i % 7 == 0:
+            items.append(Frame(t, i // 7, card_image(320, 240, i // 7)))
+            items.append(Detections(t, i // 7, (box,)))
+        target = 3 if box.contains(60.0 + i * 0.6, 120.0) else None
+        items.append(Decision(t, target, {3: 0.1 if target else 0.9}, "emd", "cup" if target else None))
+    items.append(Selection(50.8, 3, "cup", 0.9, 50.3, 50.75))
+    items.sort(key=lambda it: it.timestamp)
+    bag = tmp_path / "vid"
+    with BagWriter(bag) as w:
+        for it in items:
+            w.write(it)
+    return bag, items
+
+
+def _read_mp4(path: Path) -> list[np.ndarray]:
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    out = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        out.append(f)
+    cap.release()
+    return out
+
+
+def test_replay_video_draws_the_recorded_session(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import argparse
+
+    bag, items = _video_session(tmp_path)
+    frames = [i for i in items if isinstance(i, Frame)]
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    mp4 = tmp_path / "out.mp4"
+    assert replay_main(parser.parse_args([str(bag), "--video", str(mp4)])) == 0
+    assert f"annotated video ({len(frames)} frames)" in capsys.readouterr().out
+    video = _read_mp4(mp4)
+    assert len(video) == len(frames) and video[0].shape == (240, 320, 3)
+
+    def green(img: np.ndarray, x: int, y: int) -> bool:  # the target colour, BGR ≈ (51, 242, 26)
+        patch = img[y - 1: y + 2, x - 1: x + 2].reshape(-1, 3).astype(int)
+        return bool(((patch[:, 1] > 180) & (patch[:, 2] < 120) & (patch[:, 0] < 120)).any())
+
+    def red(img: np.ndarray, x: int, y: int, r_: int = 6) -> bool:  # the gaze ring around (x, y)
+        patch = img[y - r_ - 2: y + r_ + 3, x - r_ - 2: x + r_ + 3].reshape(-1, 3).astype(int)
+        return bool(((patch[:, 2] > 180) & (patch[:, 1] < 90) & (patch[:, 0] < 90)).any())
+
+    for k, f in enumerate(frames):
+        gx = 60.0 + (f.timestamp - 50.0) * 200 * 0.6
+        on_box = 100.0 <= gx <= 220.0
+        # the box's left edge mid-height is green exactly when the gaze (hence the decision) is on it
+        assert green(video[k], 100, 90) == on_box, (k, gx)
+        assert red(video[k], int(round(gx)), 120), (k, gx)
+    # the selection banner (yellow) shows during the second after the selection, not before
+    def yellow_banner(img: np.ndarray) -> bool:
+        top = img[:40, 100:220].reshape(-1, 3).astype(int)
+        return bool(((top[:, 2] > 200) & (top[:, 1] > 170) & (top[:, 0] < 80)).mean() > 0.2)
+
+    for k, f in enumerate(frames):
+        assert yellow_banner(video[k]) == (50.8 <= f.timestamp <= 51.8), (k, f.timestamp)

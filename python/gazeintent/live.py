@@ -474,6 +474,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bag-flush", type=float, default=5.0, metavar="S",
                         help="close a complete bag split every S seconds: a crash loses at most that much "
                              "(default 5)")
+    parser.add_argument("--bag-video", default="h264", choices=("h264", "jpeg"),
+                        help="world frames in the bag as H.264 (foxglove_msgs/CompressedVideo, default) or JPEG")
+    parser.add_argument("--bag-frame-rate", type=float, default=None, metavar="HZ",
+                        help="store at most HZ frames per second (default: every frame)")
+    parser.add_argument("--bag-quality", type=int, default=None, metavar="Q",
+                        help="h264: x264 CRF 0-51, lower is better (default 23); jpeg: quality 1-100 (default 85)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
 
 
@@ -627,9 +633,10 @@ def main(args: argparse.Namespace) -> int:
             link = make_link(args.robot)
         writer = None
         if args.record is not None:
-            from gazeintent.recording import BagWriter
+            from gazeintent.recording import BagWriter, bag_writer_options
 
-            writer = BagWriter(args.record, flush_interval=args.bag_flush, frames=not args.no_frames_in_bag)
+            writer = BagWriter(args.record, flush_interval=args.bag_flush, frames=not args.no_frames_in_bag,
+                               **bag_writer_options(args))
     except Exception as e:  # configuration problems: say what to fix, before anything runs
         source.close()
         for part in (executor, link):

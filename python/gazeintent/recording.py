@@ -4,18 +4,27 @@ What a bag holds (topic: message type — content):
 
 * ``/gazeintent/gaze``: ``gazeintent_msgs/msg/GazeSample`` — every gaze sample
 * ``/gazeintent/eye_events``: ``gazeintent_msgs/msg/EyeEvent`` — blink onset/offset, aperture
-* ``/gazeintent/world/image/compressed``: ``sensor_msgs/msg/CompressedImage`` — world frames, JPEG
+* ``/gazeintent/world/video``: ``foxglove_msgs/msg/CompressedVideo`` — world frames as H.264
+  (``video="h264"``, the default), or
+  ``/gazeintent/world/image/compressed``: ``sensor_msgs/msg/CompressedImage`` — JPEG (``video="jpeg"``)
 * ``/gazeintent/world/index``: ``gazeintent_msgs/msg/FrameIndex`` — that frame's index and exact time
+* ``/gazeintent/world/annotations``: ``foxglove_msgs/msg/ImageAnnotations`` — gaze, trail, boxes,
+  labels and the target, drawn by Foxglove over the frame with the same time stamp
 * ``/gazeintent/detections``: ``gazeintent_msgs/msg/DetectionArray`` — tracked boxes per frame
 * ``/gazeintent/decisions``: ``gazeintent_msgs/msg/Decision`` — GazeEMD's output per gaze sample
 * ``/gazeintent/selections``: ``gazeintent_msgs/msg/Selection`` — confirmed choices
 
-Frames use the standard ``sensor_msgs/CompressedImage`` so Foxglove and ``rqt_image_view``
-show them; the rest are small ``gazeintent_msgs`` types (defined below, embedded in the MCAP
-schemas by rosbags, so ``ros2 bag info``/Foxglove can decode them without our package). Times
-inside messages are float64 seconds on the eye tracker's clock, exactly as the items carry
-them; the bag's log time is the wall clock at writing (strictly increasing, so a replay
-reproduces the write order).
+Frames use standard types so Foxglove (and, for JPEG, ``rqt_image_view``) shows them; the rest
+are small ``gazeintent_msgs`` types and the ``foxglove_msgs`` types (definitions below, embedded
+in the MCAP schemas by rosbags, so ``ros2 bag info``/Foxglove can decode them without our
+package). Times inside messages are float64 seconds on the eye tracker's clock, exactly as the
+items carry them; the bag's log time is the wall clock at writing (strictly increasing, so a
+replay reproduces the write order).
+
+H.264 (libx264 through PyAV, ``tune=zerolatency``: no B-frames, one Annex B access unit per
+message, SPS/PPS in front of every IDR, as Foxglove's ``CompressedVideo`` asks) is ~13× smaller
+than JPEG at quality 85 on the Neon scene camera (docs/benchmarks.md, "Recording cost"). Every
+split starts with a fresh encoder, hence an IDR frame, so each split decodes on its own.
 
 Crash safety: the bag is written in *splits* (rosbag2's multi-file bags, as ``ros2 bag record
 --max-bag-duration`` makes): every ``flush_interval`` seconds (default 5: at most that much is
@@ -32,18 +41,21 @@ import math
 import shutil
 import threading
 import time
+from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
-from typing import Any, Union
+from typing import Any, Literal, Union
 
 import numpy as np
 import yaml
 
 from gazeintent.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
-__all__ = ["Detections", "BagWriter", "BagReader", "replay_bag", "rerun", "RerunResult", "TOPICS", "make_typestore",
-           "add_arguments", "main"]
+__all__ = ["Detections", "BagWriter", "BagReader", "H264Encoder", "H264Decoder", "overlay_to_annotations",
+           "replay_bag", "rerun", "RerunResult", "TOPICS", "MSG_DEFS", "FOXGLOVE_MSG_DEFS", "make_typestore",
+           "annotated_video", "add_arguments", "bag_writer_options", "main"]
 
 MSG_DEFS: dict[str, str] = {
     "gazeintent_msgs/msg/GazeSample": """\
@@ -97,11 +109,69 @@ float64 closure_end
 """,
 }
 
+# foxglove_msgs (github.com/foxglove/schemas, ros2/*.msg): the types Foxglove's Image panel
+# decodes and draws. Field names, types and order are the interface; comments are ours.
+FOXGLOVE_MSG_DEFS: dict[str, str] = {
+    "foxglove_msgs/msg/Point2": """\
+float64 x  # px, origin at the top-left corner of the top-left pixel
+float64 y
+""",
+    "foxglove_msgs/msg/Color": """\
+float64 r  # 0..1
+float64 g
+float64 b
+float64 a
+""",
+    "foxglove_msgs/msg/CircleAnnotation": """\
+builtin_interfaces/Time timestamp
+foxglove_msgs/Point2 position
+float64 diameter
+float64 thickness
+foxglove_msgs/Color fill_color
+foxglove_msgs/Color outline_color
+""",
+    "foxglove_msgs/msg/PointsAnnotation": """\
+builtin_interfaces/Time timestamp
+uint8 UNKNOWN=0
+uint8 POINTS=1
+uint8 LINE_LOOP=2
+uint8 LINE_STRIP=3
+uint8 LINE_LIST=4
+uint8 type
+foxglove_msgs/Point2[] points
+foxglove_msgs/Color outline_color
+foxglove_msgs/Color[] outline_colors
+foxglove_msgs/Color fill_color
+float64 thickness
+""",
+    "foxglove_msgs/msg/TextAnnotation": """\
+builtin_interfaces/Time timestamp
+foxglove_msgs/Point2 position  # bottom-left of the text
+string text
+float64 font_size
+foxglove_msgs/Color text_color
+foxglove_msgs/Color background_color
+""",
+    "foxglove_msgs/msg/ImageAnnotations": """\
+foxglove_msgs/CircleAnnotation[] circles
+foxglove_msgs/PointsAnnotation[] points
+foxglove_msgs/TextAnnotation[] texts
+""",
+    "foxglove_msgs/msg/CompressedVideo": """\
+builtin_interfaces/Time timestamp
+string frame_id
+uint8[] data    # h264: Annex B, one access unit (frame); keyframes carry SPS and PPS
+string format   # h264 | h265 | vp9 | av1
+""",
+}
+
 TOPICS: dict[str, tuple[str, str]] = {
     "gaze": ("/gazeintent/gaze", "gazeintent_msgs/msg/GazeSample"),
     "eye": ("/gazeintent/eye_events", "gazeintent_msgs/msg/EyeEvent"),
     "frame_index": ("/gazeintent/world/index", "gazeintent_msgs/msg/FrameIndex"),
     "frame": ("/gazeintent/world/image/compressed", "sensor_msgs/msg/CompressedImage"),
+    "video": ("/gazeintent/world/video", "foxglove_msgs/msg/CompressedVideo"),
+    "annotations": ("/gazeintent/world/annotations", "foxglove_msgs/msg/ImageAnnotations"),
     "detections": ("/gazeintent/detections", "gazeintent_msgs/msg/DetectionArray"),
     "decision": ("/gazeintent/decisions", "gazeintent_msgs/msg/Decision"),
     "selection": ("/gazeintent/selections", "gazeintent_msgs/msg/Selection"),
@@ -128,7 +198,7 @@ def make_typestore() -> Any:
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     types: dict[str, Any] = {}
-    for name, text in MSG_DEFS.items():
+    for name, text in (MSG_DEFS | FOXGLOVE_MSG_DEFS).items():
         types.update(get_types_from_msg(text, name))
     store.register(types)
     return store
@@ -140,29 +210,159 @@ def _stamp(store: Any, t: float) -> Any:
     return store.types["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=nsec)
 
 
+VideoFormat = Literal["h264", "jpeg"]
+DEFAULT_QUALITY: dict[str, int] = {"h264": 23, "jpeg": 85}
+
+
+class H264Encoder:
+    """One H.264 stream (libx264 via PyAV): BGR frames in, one Annex B access unit out per frame.
+
+    ``tune=zerolatency`` gives no B-frames and no lookahead, so every :meth:`encode` returns
+    exactly the packet of that frame (what Foxglove's ``CompressedVideo`` needs); the first
+    packet is an IDR with SPS/PPS in front. ``crf`` is x264's constant rate factor (0–51,
+    lower is better; 23 is x264's default).
+    """
+
+    def __init__(self, width: int, height: int, crf: int = 23, preset: str = "superfast", gop: int = 300) -> None:
+        import av
+
+        if width % 2 or height % 2:
+            raise ValueError(f"H.264 (4:2:0) needs even frame sizes, got {width}×{height}; record with "
+                             "--bag-video jpeg")
+        self.width, self.height = width, height
+        ctx = av.CodecContext.create("libx264", "w")
+        ctx.width, ctx.height = width, height
+        ctx.pix_fmt = "yuv420p"
+        ctx.time_base = Fraction(1, 1000)
+        ctx.gop_size = gop
+        ctx.options = {"preset": preset, "tune": "zerolatency", "crf": str(crf)}
+        self._ctx = ctx
+        self._last_pts = -1
+
+    def encode(self, image: np.ndarray, t: float) -> bytes:
+        """The access unit of one BGR (or grey) uint8 frame at time ``t`` (s)."""
+        import av
+
+        fmt = "gray" if image.ndim == 2 else "bgr24"
+        vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format=fmt)
+        self._last_pts = max(self._last_pts + 1, int(round(t * 1000)))
+        vf.pts = self._last_pts
+        packets = self._ctx.encode(vf)
+        if len(packets) != 1:  # zerolatency never delays; anything else would misalign frames and times
+            raise RuntimeError(f"H.264 encoder returned {len(packets)} packets for one frame")
+        return bytes(packets[0])
+
+
+class H264Decoder:
+    """Decodes the access units an :class:`H264Encoder` wrote, in order, to BGR images."""
+
+    def __init__(self) -> None:
+        import av
+
+        self._ctx = av.CodecContext.create("h264", "r")
+        self._ctx.thread_count = 1  # frame threads would delay the output by one frame per thread
+
+    def decode(self, data: bytes | np.ndarray) -> list[np.ndarray]:
+        """The images decoded from one message's data (normally one)."""
+        import av
+
+        out = self._ctx.decode(av.Packet(bytes(data)))
+        return [f.to_ndarray(format="bgr24") for f in out]
+
+    def flush(self) -> list[np.ndarray]:
+        """Images still held by the decoder at the end of the stream."""
+        return [f.to_ndarray(format="bgr24") for f in self._ctx.decode(None)]
+
+
+def _color(store: Any, c: tuple[float, float, float, float] | None) -> Any:
+    r, g, b, a = c if c is not None else (0.0, 0.0, 0.0, 0.0)
+    return store.types["foxglove_msgs/msg/Color"](r=float(r), g=float(g), b=float(b), a=float(a))
+
+
+def overlay_to_annotations(store: Any, overlay: Any, t: float) -> Any:
+    """A :class:`gazeintent.annotate.Overlay` as ``foxglove_msgs/msg/ImageAnnotations`` stamped ``t``.
+
+    Circles become ``CircleAnnotation``; polylines ``PointsAnnotation`` (LINE_LOOP when closed —
+    the boxes —, LINE_STRIP otherwise — the gaze trail); labels ``TextAnnotation`` (Foxglove puts
+    the text's bottom-left at the position; centred labels are shifted by an estimated width).
+    """
+    s = store.types
+    stamp = _stamp(store, t)
+    p2 = s["foxglove_msgs/msg/Point2"]
+    pa = s["foxglove_msgs/msg/PointsAnnotation"]
+    circles = [s["foxglove_msgs/msg/CircleAnnotation"](
+        timestamp=stamp, position=p2(x=float(c.x), y=float(c.y)), diameter=2.0 * float(c.radius),
+        thickness=float(c.thickness), fill_color=_color(store, c.fill), outline_color=_color(store, c.color))
+        for c in overlay.circles]
+    points = [pa(timestamp=stamp, type=pa.LINE_LOOP if ln.closed else pa.LINE_STRIP,
+                 points=[p2(x=float(x), y=float(y)) for x, y in ln.points], outline_color=_color(store, ln.color),
+                 outline_colors=[], fill_color=_color(store, None), thickness=float(ln.thickness))
+              for ln in overlay.lines]
+    texts = []
+    for lb in overlay.labels:
+        font = float(lb.size) / 0.72  # cap height → font size (em), roughly, for sans fonts
+        x = float(lb.x) - (0.55 * font * len(lb.text) / 2 if lb.anchor == "center" else 0.0)
+        texts.append(s["foxglove_msgs/msg/TextAnnotation"](
+            timestamp=stamp, position=p2(x=x, y=float(lb.y)), text=lb.text, font_size=font,
+            text_color=_color(store, lb.color), background_color=_color(store, lb.background)))
+    return s["foxglove_msgs/msg/ImageAnnotations"](circles=circles, points=points, texts=texts)
+
+
 class BagWriter:
     """Writes a session to a rosbag2 MCAP bag, flushing a complete split every ``flush_interval`` s.
 
-    ``frames=False`` leaves world images out (they dominate the size); ``jpeg_quality`` sets
-    their compression. Thread-safe: the live loop writes from several threads.
+    ``frames=False`` leaves world images out (they dominate the size). ``video`` chooses how
+    frames are stored: ``"h264"`` (``foxglove_msgs/CompressedVideo``, default) or ``"jpeg"``
+    (``sensor_msgs/CompressedImage``); ``quality`` is x264's CRF for H.264 (0–51, lower is
+    better, default 23) and the JPEG quality for JPEG (1–100, default 85; ``jpeg_quality`` is
+    its older name). ``frame_rate`` stores at most that many frames per second of the eye
+    tracker's clock (None: every frame); note that ``rerun`` needs the frames that boxes were
+    detected on. ``annotations`` adds a ``foxglove_msgs/ImageAnnotations`` message per stored
+    frame (gaze, trail, boxes, distances, target, selection banners; see
+    :mod:`gazeintent.annotate`). Thread-safe: the live loop writes from several threads.
     """
 
     def __init__(self, path: str | Path, flush_interval: float = 5.0, frames: bool = True,
-                 jpeg_quality: int = 85) -> None:
+                 jpeg_quality: int | None = None, video: VideoFormat = "h264", frame_rate: float | None = None,
+                 quality: int | None = None, annotations: bool = True, trail_s: float = 0.5) -> None:
         if not flush_interval > 0:
             raise ValueError(f"flush_interval must be > 0 s, got {flush_interval!r}")
-        if not 1 <= jpeg_quality <= 100:
-            raise ValueError(f"jpeg_quality must be in 1..100, got {jpeg_quality!r}")
+        if video not in DEFAULT_QUALITY:
+            raise ValueError(f"video must be 'h264' or 'jpeg', got {video!r}")
+        if jpeg_quality is not None:
+            if video != "jpeg" or quality is not None:
+                raise ValueError("jpeg_quality is the JPEG quality: use quality= with video='jpeg'")
+            quality = jpeg_quality
+        quality = DEFAULT_QUALITY[video] if quality is None else int(quality)
+        lo, hi = (0, 51) if video == "h264" else (1, 100)
+        if not lo <= quality <= hi:
+            raise ValueError(f"quality for {video} must be in {lo}..{hi}, got {quality!r}")
+        if frame_rate is not None and not frame_rate > 0:
+            raise ValueError(f"frame_rate must be > 0 Hz (or None for every frame), got {frame_rate!r}")
+        if video == "h264":
+            import av  # noqa: F401  -- fail here, not on the first frame in the recorder thread
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f"{self.path} exists already; bags are never overwritten")
         self.path.mkdir(parents=True)
         self.flush_interval = flush_interval
         self.frames = frames
-        self.jpeg_quality = jpeg_quality
+        self.video = video
+        self.quality = quality
+        self.frame_rate = frame_rate
+        self.annotations = annotations
+        self.trail_s = trail_s
+        self.skipped_frames = 0  # frames left out by frame_rate
         self._store = make_typestore()
         self._lock = threading.RLock()
         self._writer: Any = None
+        self._encoder: H264Encoder | None = None
+        self._next_due = -math.inf
+        # what the annotations of the next frame show: bounded by time (the trail) and count
+        self._gaze: deque[GazeSample] = deque(maxlen=4096)
+        self._boxes: tuple[Detection, ...] = ()
+        self._decision: Decision | None = None
+        self._selections: deque[Selection] = deque(maxlen=8)
         self._conns: dict[str, Any] = {}
         self._split = 0
         self._split_opened = 0.0
@@ -181,6 +381,10 @@ class BagWriter:
         """Append one item (gaze, eye event, frame, detections, decision or selection)."""
         s = self._store.types
         if isinstance(item, GazeSample):
+            with self._lock:
+                self._gaze.append(item)
+                while self._gaze and self._gaze[0].timestamp < item.timestamp - self.trail_s:
+                    self._gaze.popleft()
             self._put("gaze", s[TOPICS["gaze"][1]](timestamp=float(item.timestamp), x=float(item.x),
                                                    y=float(item.y), confidence=float(item.confidence)))
         elif isinstance(item, EyeEvent):
@@ -190,6 +394,7 @@ class BagWriter:
             if self.frames:
                 self._put_frame(item)
         elif isinstance(item, Detections):
+            self._boxes = item.detections
             det_t = s["gazeintent_msgs/msg/Detection"]
             dets = [det_t(x0=d.x0, y0=d.y0, x1=d.x1, y1=d.y1, label=d.label, score=float(d.score),
                           class_id=int(d.class_id), track_id=-1 if d.track_id is None else int(d.track_id))
@@ -197,6 +402,7 @@ class BagWriter:
             self._put("detections", s[TOPICS["detections"][1]](timestamp=float(item.timestamp),
                                                                frame_index=int(item.frame_index), detections=dets))
         elif isinstance(item, Decision):
+            self._decision = item
             ids = sorted(item.distances)
             self._put("decision", s[TOPICS["decision"][1]](
                 timestamp=float(item.timestamp), has_target=item.target is not None,
@@ -205,6 +411,7 @@ class BagWriter:
                 distances=np.array([item.distances[i] for i in ids], dtype=np.float64),
                 method=item.method, has_label=item.label is not None, label=item.label or ""))
         elif isinstance(item, Selection):
+            self._selections.append(item)
             self._put("selection", s[TOPICS["selection"][1]](
                 timestamp=float(item.timestamp), track_id=int(item.track_id), label=item.label,
                 confidence=float(item.confidence), closure_start=float(item.closure_start),
@@ -216,21 +423,61 @@ class BagWriter:
         """Append the boxes found on frame ``frame_index``."""
         self.write(Detections(timestamp, frame_index, tuple(detections)))
 
-    def _put_frame(self, frame: Frame) -> None:
-        import cv2
+    def _due(self, t: float) -> bool:
+        """Whether the frame at ``t`` is stored under ``frame_rate`` (10 % slack for jitter)."""
+        if self.frame_rate is None:
+            return True
+        period = 1.0 / self.frame_rate
+        if t + 0.1 * period < self._next_due:
+            return False
+        # due times advance by whole periods (the average rate is frame_rate) but never lag this
+        # frame by more than half a period, so a gap in the frames is not followed by a burst
+        self._next_due = t + period if self._next_due == -math.inf else max(self._next_due + period, t + 0.5 * period)
+        return True
 
+    def _put_frame(self, frame: Frame) -> None:
         img = frame.image
         if not isinstance(img, np.ndarray) or img.dtype != np.uint8 or img.ndim not in (2, 3):
             raise ValueError(f"frame {frame.index}: image must be a uint8 H×W(×3) array")
-        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
-        if not ok:
-            raise ValueError(f"frame {frame.index}: JPEG encoding failed")
         s = self._store.types
-        header = s["std_msgs/msg/Header"](stamp=_stamp(self._store, frame.timestamp), frame_id=WORLD_FRAME_ID)
-        with self._lock:  # index and image stay adjacent
+        with self._lock:  # index, image and annotations stay adjacent; the encoder belongs to the split
+            if self._closed:
+                raise ValueError(f"bag {self.path} is closed")
+            if not self._due(frame.timestamp):
+                self.skipped_frames += 1
+                return
+            if self._writer is None:
+                self._open_split()
+            stamp = _stamp(self._store, frame.timestamp)
+            if self.video == "h264":
+                h, w = img.shape[:2]
+                if self._encoder is None or (self._encoder.width, self._encoder.height) != (w, h):
+                    self._encoder = H264Encoder(w, h, crf=self.quality)
+                data = np.frombuffer(self._encoder.encode(img, frame.timestamp), dtype=np.uint8)
+                msg = s[TOPICS["video"][1]](timestamp=stamp, frame_id=WORLD_FRAME_ID, data=data, format="h264")
+                key = "video"
+            else:
+                import cv2
+
+                ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self.quality])
+                if not ok:
+                    raise ValueError(f"frame {frame.index}: JPEG encoding failed")
+                header = s["std_msgs/msg/Header"](stamp=stamp, frame_id=WORLD_FRAME_ID)
+                msg = s[TOPICS["frame"][1]](header=header, format="jpeg", data=buf.ravel())
+                key = "frame"
             self._put("frame_index", s[TOPICS["frame_index"][1]](timestamp=float(frame.timestamp),
                                                                  index=int(frame.index)))
-            self._put("frame", s[TOPICS["frame"][1]](header=header, format="jpeg", data=buf.ravel()))
+            self._put(key, msg)
+            if self.annotations:
+                self._put("annotations", self._annotations(img.shape[1], img.shape[0], frame.timestamp))
+
+    def _annotations(self, width: int, height: int, t: float) -> Any:
+        from gazeintent.annotate import build_overlay
+
+        recent = [s for s in self._selections if 0.0 <= t - s.timestamp <= 1.0]
+        ov = build_overlay((width, height), self._boxes, self._decision, list(self._gaze), None, recent,
+                           now=t, trail_s=self.trail_s)
+        return overlay_to_annotations(self._store, ov, t)
 
     def _put(self, key: str, msg: Any) -> None:
         topic, msgtype = TOPICS[key]
@@ -260,6 +507,7 @@ class BagWriter:
         self._writer = Writer(self._split_dir(), version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._conns = {}
+        self._encoder = None  # a fresh encoder starts with an IDR: every split decodes on its own
         self._split_opened = time.monotonic()
 
     def flush(self) -> None:
@@ -340,15 +588,27 @@ class BagWriter:
         self.close()
 
 
-class BagReader:
-    """Reads a gazeintent bag back as the items that were written (frames JPEG-decoded)."""
+_NO_IMAGE = np.zeros((0, 0, 3), np.uint8)
+_NO_IMAGE.flags.writeable = False
 
-    def __init__(self, path: str | Path, frames: bool = True) -> None:
+
+class BagReader:
+    """Reads a gazeintent bag back as the items that were written.
+
+    Frames come back decoded (H.264 or JPEG, whichever the bag holds; bags from before H.264
+    keep working) as :class:`Frame` items with the exact time and index the writer was given.
+    ``frames=False`` skips the images (and their decoding); ``decode=False`` yields the frames'
+    times and indices with an empty (0×0×3) image, without decoding. Topics this package did not
+    write, and the Foxglove annotations (derived from the other topics), are skipped.
+    """
+
+    def __init__(self, path: str | Path, frames: bool = True, decode: bool = True) -> None:
         self.path = Path(path)
         if not (self.path / "metadata.yaml").is_file():
             hint = " (the recording was stopped before its first flush)" if any(self.path.glob(".split*")) else ""
             raise FileNotFoundError(f"{self.path}: not a rosbag2 bag, no metadata.yaml{hint}")
         self.frames = frames
+        self.decode = decode
         self._store = make_typestore()
 
     def topics(self) -> dict[str, int]:
@@ -358,17 +618,24 @@ class BagReader:
         with Reader(self.path) as r:
             return {c.topic: c.msgcount for c in r.connections}
 
+    def _frame(self, image: np.ndarray, stamp: float, pending_index: tuple[float, int] | None) -> Frame:
+        if pending_index is not None and abs(pending_index[0] - stamp) < 1e-6:
+            ts, index = pending_index
+        else:
+            ts, index = stamp, -1
+        return Frame(ts, index, image)
+
     def __iter__(self) -> Iterator[BagItem]:
-        import cv2
         from rosbags.rosbag2 import Reader
 
         pending_index: tuple[float, int] | None = None
+        decoder: H264Decoder | None = None
         with Reader(self.path) as r:
             for conn, _, raw in r.messages():
                 key = _BY_TOPIC.get(conn.topic)
-                if key is None:
-                    continue  # a topic someone else added to the bag
-                if key == "frame" and not self.frames:
+                if key is None or key == "annotations":
+                    continue  # a topic someone else added to the bag, or derived data
+                if key in ("frame", "video") and not self.frames:
                     continue
                 m = self._store.deserialize_cdr(raw, conn.msgtype)
                 if key == "gaze":
@@ -377,17 +644,28 @@ class BagReader:
                     yield EyeEvent(m.timestamp, EyeEventKind(m.kind), m.value)
                 elif key == "frame_index":
                     pending_index = (m.timestamp, m.index)
+                elif not self.decode and key in ("frame", "video"):
+                    stamp = m.header.stamp if key == "frame" else m.timestamp
+                    yield self._frame(_NO_IMAGE, stamp.sec + stamp.nanosec * 1e-9, pending_index)
+                    pending_index = None
                 elif key == "frame":
+                    import cv2
+
                     img = cv2.imdecode(np.asarray(m.data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
                     if img is None:
                         raise ValueError(f"{self.path}: undecodable image in {conn.topic}")
-                    stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-                    if pending_index is not None and abs(pending_index[0] - stamp) < 1e-6:
-                        ts, index = pending_index
-                    else:
-                        ts, index = stamp, -1
+                    yield self._frame(img, m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, pending_index)
                     pending_index = None
-                    yield Frame(ts, index, img)
+                elif key == "video":
+                    if m.format != "h264":
+                        raise ValueError(f"{self.path}: {conn.topic} holds {m.format!r} video; only h264 is read")
+                    if decoder is None:
+                        decoder = H264Decoder()
+                    images = decoder.decode(m.data)
+                    if len(images) != 1:  # the writer's streams never delay: one message, one image
+                        raise ValueError(f"{self.path}: {conn.topic} message decoded to {len(images)} images")
+                    yield self._frame(images[0], m.timestamp.sec + m.timestamp.nanosec * 1e-9, pending_index)
+                    pending_index = None
                 elif key == "detections":
                     yield Detections(m.timestamp, m.frame_index, tuple(
                         Detection(d.x0, d.y0, d.x1, d.y1, d.label, d.score, d.class_id,
@@ -403,6 +681,106 @@ class BagReader:
 def replay_bag(path: str | Path, frames: bool = True) -> Iterator[BagItem]:
     """The items of a gazeintent bag, in the order they were written."""
     return iter(BagReader(path, frames=frames))
+
+
+class _SessionState:
+    """What was known at any time of a recorded session (everything but the images), for drawing.
+
+    Boxes are those detected on the frame itself when the bag has them, else the last ones
+    detected on an earlier frame (what a tracker holds); decision, gaze trail, selections and
+    gesture state are the latest at the frame's time. The gesture state is recomputed by a
+    :class:`~gazeintent.gesture.GestureConfirmer` from the recorded gaze, eye events and
+    decisions (bags do not store it).
+    """
+
+    def __init__(self, items: Sequence[BagItem], gesture: str = "confidence", trail_s: float = 0.5) -> None:
+        from gazeintent.gesture import GestureConfig, GestureConfirmer
+
+        confirmer = GestureConfirmer(GestureConfig(source=gesture, on_backwards="skip"))  # type: ignore[arg-type]
+        self.trail_s = trail_s
+        self.boxes: dict[int, tuple[Detection, ...]] = {}
+        self.gaze: list[GazeSample] = []
+        self.decisions: list[Decision] = []
+        self.selections: list[Selection] = []
+        self.gesture: list[tuple[float, str]] = []
+        for it in items:
+            if isinstance(it, Detections):
+                self.boxes[it.frame_index] = it.detections
+                continue
+            if isinstance(it, GazeSample):
+                self.gaze.append(it)
+                confirmer.update_gaze(it)
+            elif isinstance(it, EyeEvent):
+                confirmer.update_eye(it)
+            elif isinstance(it, Decision):
+                self.decisions.append(it)
+                confirmer.update_decision(it)
+            elif isinstance(it, Selection):
+                self.selections.append(it)
+            else:
+                continue
+            state = confirmer.state.value
+            if not self.gesture or self.gesture[-1][1] != state:
+                self.gesture.append((it.timestamp, state))
+        # the bag keeps write order; times are what the lookups below bisect on
+        self.gaze.sort(key=lambda g: g.timestamp)
+        self.decisions.sort(key=lambda d: d.timestamp)
+        self.gesture.sort(key=lambda g: g[0])
+        self._gaze_t = [g.timestamp for g in self.gaze]
+        self._dec_t = [d.timestamp for d in self.decisions]
+        self._ges_t = [g[0] for g in self.gesture]
+        self._box_idx = sorted(self.boxes)
+
+    def at(self, frame: Frame) -> tuple[tuple[Detection, ...], Decision | None, list[GazeSample], str | None,
+                                        list[Selection]]:
+        """(boxes, decision, recent gaze, gesture state, recent selections) at ``frame``."""
+        import bisect
+
+        t = frame.timestamp
+        boxes = self.boxes.get(frame.index)
+        if boxes is None:
+            k = bisect.bisect_left(self._box_idx, frame.index)
+            boxes = self.boxes[self._box_idx[k - 1]] if k > 0 else ()
+        i = bisect.bisect_right(self._dec_t, t)
+        decision = self.decisions[i - 1] if i > 0 else None
+        hi = bisect.bisect_right(self._gaze_t, t)
+        lo = bisect.bisect_left(self._gaze_t, t - self.trail_s)
+        j = bisect.bisect_right(self._ges_t, t)
+        state = self.gesture[j - 1][1] if j > 0 else None
+        recent = [s for s in self.selections if 0.0 <= t - s.timestamp <= 5.0]
+        return boxes, decision, self.gaze[lo:hi], state, recent
+
+
+def annotated_video(bag: str | Path, out: str | Path, items: Sequence[BagItem] | None = None,
+                    gesture: str = "confidence", codec: Literal["h264", "mp4v"] = "h264",
+                    progress: bool = False) -> int:
+    """Write the bag's frames with the recorded gaze, boxes, decisions and selections drawn on
+    them (:mod:`gazeintent.annotate`) to the MP4 ``out``; returns the number of frames.
+
+    ``items``: the bag's items without images if already read (saves a pass). Frames are
+    streamed one at a time, so memory stays bounded for long sessions.
+    """
+    from tqdm import tqdm
+
+    from gazeintent.annotate import VideoSink
+
+    if items is None:
+        items = list(BagReader(bag, frames=False))
+    state = _SessionState(items, gesture=gesture)
+    n_frames = BagReader(bag).topics()
+    total = sum(v for k, v in n_frames.items() if k in (TOPICS["frame"][0], TOPICS["video"][0]))
+    n = 0
+    with VideoSink(out, codec=codec, blocking=True) as sink, \
+            tqdm(total=total, disable=not progress, unit="frame", desc="video") as bar:
+        for it in BagReader(bag):
+            if isinstance(it, Frame):
+                boxes, decision, gaze, ges, sel = state.at(it)
+                sink.on_frame(it, boxes, decision, gaze, ges, sel)
+                n += 1
+                bar.update()
+    if n != total:
+        raise RuntimeError(f"{bag}: {total} frames in the bag but {n} decoded")
+    return n
 
 
 @dataclass
@@ -480,10 +858,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rerun", action="store_true",
                         help="recompute decisions and selections from the recorded frames, boxes and gaze "
                              "(GazeEMD + gesture) and compare them with the recorded ones")
+    parser.add_argument("--video", type=Path, default=None, metavar="MP4",
+                        help="write the recorded frames with the recorded gaze (and 0.5 s trail), boxes (those "
+                             "detected on each frame), decisions, selections and the gesture state (recomputed "
+                             "with --gesture) drawn on them as an H.264 MP4")
     parser.add_argument("--measure", default="emd", choices=("emd", "kl", "bhattacharyya"),
                         help="distance used by --rerun (default emd)")
     parser.add_argument("--gesture", default="confidence", choices=("confidence", "blinks", "aperture"),
-                        help="closed-eye evidence used by --rerun (default confidence)")
+                        help="closed-eye evidence used by --rerun and for the gesture state of --video "
+                             "(default confidence)")
+
+
+def bag_writer_options(args: argparse.Namespace) -> dict[str, Any]:
+    """:class:`BagWriter` keyword arguments from ``gazeintent run``'s ``--bag-*`` options."""
+    return {"video": getattr(args, "bag_video", "h264"), "frame_rate": getattr(args, "bag_frame_rate", None),
+            "quality": getattr(args, "bag_quality", None)}
 
 
 def _summary(items: list[BagItem]) -> dict[str, Any]:
@@ -557,7 +946,7 @@ def main(args: argparse.Namespace) -> int:
     except FileNotFoundError as e:
         console.print(f"[red]{e}[/red]")
         return 1
-    items = list(reader)
+    items = list(BagReader(args.bag, decode=False))  # images are streamed by --video / --rerun below
     table = Table(title=f"{args.bag}")
     for col in ("items", "count", "first (s)", "span (s)", "rate (Hz)"):
         table.add_column(col)
@@ -572,12 +961,19 @@ def main(args: argparse.Namespace) -> int:
     if args.plot is not None:
         _plot(items, args.plot)
         console.print(f"plot written to {args.plot}")
+    if getattr(args, "video", None) is not None:
+        try:
+            n = annotated_video(args.bag, args.video, items=items, gesture=args.gesture, progress=True)
+        except (RuntimeError, ValueError) as e:
+            console.print(f"[red]cannot write the video: {e}[/red]")
+            return 1
+        console.print(f"annotated video ({n} frames) written to {args.video}")
     if getattr(args, "rerun", False):
         from gazeintent.gesture import GestureConfig, GestureConfirmer
         from gazeintent.intent import GazeEMD
 
         try:
-            res = rerun(items, GazeEMD(measure=args.measure),
+            res = rerun(iter(reader), GazeEMD(measure=args.measure),
                         GestureConfirmer(GestureConfig(source=args.gesture, on_backwards="skip")))
         except (RuntimeError, ValueError) as e:
             console.print(f"[red]cannot re-run: {e}[/red]")
