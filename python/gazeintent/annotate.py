@@ -288,6 +288,8 @@ class _Mp4Encoder:
         self._stream = self._container.add_stream("libx264", rate=30)
         self._stream.width, self._stream.height = width, height
         self._stream.pix_fmt = "yuv420p"
+        # millisecond timestamps in the codec and the stream: frames keep their own times
+        self._stream.codec_context.time_base = Fraction(1, 1000)
         self._stream.time_base = Fraction(1, 1000)
         self._stream.options = {"crf": str(crf), "preset": "superfast"}
         self._last_pts = -1

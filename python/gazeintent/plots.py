@@ -107,20 +107,41 @@ def scene_overview(
     title: str = "",
 ) -> Path:
     """The scene with boxes (coordinates, text, colour key) and gaze points coloured by the
-    object the classifier chose (grey = none)."""
+    object the classifier chose (grey = none).
+
+    Each box's text goes above it unless it would cover a text already placed (a ground-truth
+    box and the detection of the same object share a top edge): then below the box, then inside
+    its top edge. A legend gives the colour of each object and of "no target".
+    """
+    from matplotlib.patches import Patch
+
     fig, ax = plt.subplots(figsize=(10, 5.8), dpi=100)
     ax.imshow(image_bgr[:, :, ::-1])
+    ax.set_xlim(0, image_bgr.shape[1])
+    ax.set_ylim(image_bgr.shape[0], 0)
     names = sorted({b[2] for b in boxes})
     cmap = {n: plt.get_cmap("tab10").colors[i % 10] for i, n in enumerate(names)}
+    renderer = fig.canvas.get_renderer()
+    placed: list[Any] = []
     for (x0, y0, x1, y1), text, key in boxes:
         ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=2, ec=cmap[key]))
-        ax.text(x0, y0 - 4, text, color=cmap[key], fontsize=8, va="bottom",
-                bbox={"facecolor": "white", "alpha": 0.7, "lw": 0, "pad": 1})
+        style = {"color": cmap[key], "fontsize": 8, "bbox": {"facecolor": "white", "alpha": 0.75, "lw": 0, "pad": 1}}
+        for y, va in ((y0 - 4, "bottom"), (y1 + 4, "top"), (y0 + 4, "top")):
+            t = ax.text(x0, y, text, va=va, **style)
+            ext = t.get_window_extent(renderer).expanded(1.02, 1.1)
+            if not any(ext.overlaps(e) for e in placed):
+                break
+            t.remove()
+        else:
+            t = ax.text(x0, y0 - 4, text, va="bottom", **style)  # nowhere free: overlap rather than drop
+            ext = t.get_window_extent(renderer)
+        placed.append(ext)
     g = np.asarray(gaze_xy, float)
     cols = [cmap.get(k, (0.5, 0.5, 0.5)) if k is not None else (0.5, 0.5, 0.5) for k in gaze_target]
     ax.scatter(g[:, 0], g[:, 1], s=2, c=cols, alpha=0.5)
-    ax.set_xlim(0, image_bgr.shape[1])
-    ax.set_ylim(image_bgr.shape[0], 0)
+    handles = [Patch(color=cmap[n], label=f"{n}: box, and gaze decided on it") for n in names]
+    handles.append(Patch(color=(0.5, 0.5, 0.5), label="gaze decided on no object"))
+    ax.legend(handles=handles, loc="lower right", fontsize=7, framealpha=0.8)
     ax.set_title(title, fontsize=9)
     ax.axis("off")
     fig.tight_layout()

@@ -898,38 +898,67 @@ def _timeline(items: list[BagItem]) -> list[tuple[float, str]]:
     return sorted(out, key=lambda r: r[0])
 
 
-def _plot(items: list[BagItem], out: Path) -> None:
+def _plot(items: list[BagItem], out: Path, title: str = "") -> None:
+    """Timeline of a session: gaze x/y on top, the decision's target below, eye closures shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     gaze = [g for g in items if isinstance(g, GazeSample)]
     t0 = min((it.timestamp for it in items), default=0.0)
-    fig, ax = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     if gaze:
         t = np.array([g.timestamp for g in gaze]) - t0
         ax[0].plot(t, [g.x for g in gaze], lw=0.8, label="gaze x")
         ax[0].plot(t, [g.y for g in gaze], lw=0.8, label="gaze y")
-        ax[0].set_ylabel("px")
-        ax[0].legend(loc="upper right")
+    ax[0].set_ylabel("gaze in the world frame (px)")
     onset = None
+    blinks = 0
     for it in items:
         if isinstance(it, EyeEvent) and it.kind is EyeEventKind.BLINK_ONSET:
             onset = it.timestamp
         elif isinstance(it, EyeEvent) and it.kind is EyeEventKind.BLINK_OFFSET and onset is not None:
             for a in ax:
-                a.axvspan(onset - t0, it.timestamp - t0, color="0.85")
+                a.axvspan(onset - t0, it.timestamp - t0, color="0.85", lw=0)
             onset = None
+            blinks += 1
+    sels = [s for s in items if isinstance(s, Selection)]
+    for s in sels:  # the closure that confirmed each selection
+        for a in ax:
+            a.axvspan(s.closure_start - t0, s.closure_end - t0, color="tab:red", alpha=0.12, lw=0)
     dec = [d for d in items if isinstance(d, Decision)]
+    ids = sorted({d.target for d in dec if d.target is not None} | {s.track_id for s in sels})
+    names: dict[int, str] = {}
+    for d in dec:
+        if d.target is not None and d.label:
+            names.setdefault(d.target, d.label)
+    for s in sels:
+        names.setdefault(s.track_id, s.label)
     if dec:
         ax[1].step([d.timestamp - t0 for d in dec], [-1 if d.target is None else d.target for d in dec],
-                   where="post", label="target (−1 = nothing)")
-    for s in (s for s in items if isinstance(s, Selection)):
-        ax[1].axvline(s.timestamp - t0, color="r", ls="--")
-        ax[1].annotate(s.label, (s.timestamp - t0, s.track_id), color="r")
-    ax[1].set_ylabel("track id")
-    ax[1].set_xlabel("s")
+                   where="post", lw=1.0, color="tab:blue", label="target of the decision")
+    for k, s in enumerate(sels):
+        ax[1].axvline(s.timestamp - t0, color="tab:red", ls="--", lw=1.0, label="selection" if k == 0 else None)
+        ax[1].annotate(s.label, (s.timestamp - t0, s.track_id), color="tab:red", fontsize=8,
+                       xytext=(3, 3), textcoords="offset points")
+    ax[1].set_yticks([-1, *ids], ["none", *(f"#{i} {names.get(i, '')}".strip() for i in ids)])
+    ax[1].set_ylim(-1.5, (max(ids) if ids else 0) + 1.0)
+    ax[1].set_ylabel("looks at (track)")
+    ax[1].set_xlabel(f"time since the first item (s; t0 = {t0:.3f} s on the eye-tracker clock)")
+    extra = []
+    if blinks:
+        extra.append(Patch(color="0.85", label="eyes closed (blink onset → offset)"))
+    if sels:
+        extra.append(Patch(color="tab:red", alpha=0.25, label="eye closure that confirmed a selection"))
+    h0, l0 = ax[0].get_legend_handles_labels()
+    if h0 or extra:
+        ax[0].legend(handles=[*h0, *extra], loc="upper right", fontsize=8)
+    h1, _ = ax[1].get_legend_handles_labels()
+    if h1:
+        ax[1].legend(loc="center right", fontsize=8)
+    fig.suptitle(title or "session timeline: gaze, eye closures, decisions and selections", fontsize=10)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     plt.close(fig)
@@ -959,7 +988,7 @@ def main(args: argparse.Namespace) -> int:
         for t, what in _timeline(items):
             console.print(f"{t - t0:9.3f}  {what}")
     if args.plot is not None:
-        _plot(items, args.plot)
+        _plot(items, args.plot, title=f"{args.bag.name}: gaze, eye closures, decisions and selections")
         console.print(f"plot written to {args.plot}")
     if getattr(args, "video", None) is not None:
         try:
