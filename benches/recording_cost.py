@@ -142,12 +142,14 @@ def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def memory(seconds: float, video: str, every: float = 30.0) -> None:
-    """tracemalloc snapshots every ``every`` s of session: what grows in the recording path."""
+def memory(seconds: float, video: str, every: float = 30.0, trace: bool = True) -> None:
+    """tracemalloc snapshots every ``every`` s of session: what grows in the recording path
+    (``trace=False``: RSS only, at full speed)."""
     frames, ft, gaze, boxes = load_clip()
     tmp = Path(tempfile.mkdtemp(prefix="bagmem-"))
     try:
-        tracemalloc.start(25)
+        if trace:
+            tracemalloc.start(8)  # deep enough to name the caller inside gazeintent; deeper is much slower
         w = BagWriter(tmp / "bag", flush_interval=5.0, video=video)  # type: ignore[arg-type]
         snaps: list[tuple[float, tracemalloc.Snapshot, float]] = []
         next_snap = 10.0  # after warm-up (first split, encoder, typestore)
@@ -155,12 +157,17 @@ def memory(seconds: float, video: str, every: float = 30.0) -> None:
             w.write(it)  # type: ignore[arg-type]
             if it.timestamp >= next_snap:  # type: ignore[attr-defined]
                 gc.collect()
-                snaps.append((it.timestamp, tracemalloc.take_snapshot(), rss_mb()))  # type: ignore[attr-defined]
+                snap = tracemalloc.take_snapshot() if trace else None
+                snaps.append((it.timestamp, snap, rss_mb()))  # type: ignore[attr-defined,arg-type]
                 traced = tracemalloc.get_traced_memory()[0] / 1e6
                 print(f"t={it.timestamp:6.1f} s  traced {traced:7.2f} MB  RSS {snaps[-1][2]:7.1f} MB  "  # type: ignore[attr-defined]
                       f"splits {w._split}", flush=True)
                 next_snap += every
         w.close()
+        if not trace:
+            (t0, _, r0), (t1, _, r1) = snaps[0], snaps[-1]
+            print(f"\nRSS {r0:.1f} -> {r1:.1f} MB over {t1 - t0:.0f} s of session = {(r1 - r0) * 1e3 / (t1 - t0):.1f} KB/s")
+            return
         (t0, s0, r0), (t1, s1, r1) = snaps[0], snaps[-1]
         span = t1 - t0
         diff = s1.compare_to(s0, "traceback")
@@ -183,9 +190,11 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0, help="session length (the clip is looped)")
     ap.add_argument("--memory", action="store_true", help="tracemalloc run instead of the cost table")
     ap.add_argument("--video", default="h264", choices=("h264", "jpeg"), help="frames for --memory")
+    ap.add_argument("--every", type=float, default=30.0, help="--memory: seconds of session between snapshots")
+    ap.add_argument("--rss-only", action="store_true", help="--memory without tracemalloc (full speed, RSS only)")
     a = ap.parse_args()
     if a.memory:
-        memory(a.seconds, a.video)
+        memory(a.seconds, a.video, every=a.every, trace=not a.rss_only)
     else:
         cost(a.seconds)
 

@@ -62,7 +62,11 @@ def test_overlay_contents() -> None:
     boxes = [ln for ln in ov.lines if ln.closed]
     assert [b.points for b in boxes] == [((b.x0, b.y0), (b.x1, b.y0), (b.x1, b.y1), (b.x0, b.y1)) for b in BOXES]
     (trail,) = [ln for ln in ov.lines if not ln.closed]
-    assert len(trail.points) == 41  # samples within 0.2 s of the last one (5 ms apart)
+    # the 41 samples within 0.2 s of the last one (5 ms apart), thinned to 30 from the oldest to the newest
+    g = _gaze()
+    assert len(trail.points) == 30 and trail.points[0] == (g[-41].x, g[-41].y) and trail.points[-1] == (g[-1].x, g[-1].y)
+    ov5 = build_overlay((640, 480), (), None, g, None, trail_s=0.1)
+    assert len([ln for ln in ov5.lines if not ln.closed][0].points) == 21  # few enough: every sample
     # a selection older than banner_s gets no banner; a low-confidence gaze sample is drawn grey
     ov2 = build_overlay((640, 480), BOXES, None, _gaze(conf=0.2), None, [sel], now=11.3)
     assert not any(lb.text.startswith("SELECTED") for lb in ov2.labels)

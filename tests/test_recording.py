@@ -400,7 +400,8 @@ def test_foxglove_annotations_bytes_round_trip_and_content(tmp_path: Path) -> No
                                                                 for b in boxes]
     assert loops[0].thickness > loops[1].thickness
     (trail,) = [p for p in m.points if p.type == 3]
-    assert len(trail.points) == 60 and (trail.points[-1].x, trail.points[-1].y) == (99.0, 50.0)
+    assert len(trail.points) == 30 and (trail.points[-1].x, trail.points[-1].y) == (99.0, 50.0)
+    assert (trail.points[0].x, trail.points[0].y) == (40.0, 50.0)  # 0.5 s of gaze, thinned
     assert any(abs(c.position.x - 99.0) < 1e-9 and c.diameter > 0 for c in m.circles)
     texts = [x.text for x in m.texts]
     assert "#7 cup d=0.125 TARGET" in texts and "#9 book d=inf" in texts
@@ -478,3 +479,78 @@ def test_replay_video_draws_the_recorded_session(tmp_path: Path, capsys: pytest.
 
     for k, f in enumerate(frames):
         assert yellow_banner(video[k]) == (50.8 <= f.timestamp <= 51.8), (k, f.timestamp)
+
+
+# -- the real Neon clip -----------------------------------------------------------------------
+
+def _neon_items(d: Path) -> tuple[list, list[np.ndarray], dict[int, tuple[float, float, float, float]]]:
+    """The Neon clip as the live loop records it: frames, 200 Hz gaze, the hand-drawn phone box of
+    each frame (track 1) and a decision per sample (gaze inside the box or not)."""
+    import csv
+
+    import cv2
+
+    from gazeintent.realclip import VIDEO, load_boxes
+
+    boxes, _ = load_boxes("hand")
+    cap = cv2.VideoCapture(str(d / VIDEO))
+    frames = []
+    while (r := cap.read())[0]:
+        frames.append(r[1])
+    with (d / "scene_frame_timestamps.csv").open() as fh:
+        ft = [int(r["timestamp_ns"]) for r in csv.DictReader(fh)]
+    with (d / "gaze.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    t0 = ft[0]
+    events: list = []
+    for i, t in enumerate(ft):
+        events.append(((t - t0) * 1e-9, 0, Frame((t - t0) * 1e-9, i, frames[i])))
+        b = boxes[i]
+        events.append(((t - t0) * 1e-9, 1, Detections((t - t0) * 1e-9, i, (Detection(*b, "cell phone", 1.0, 67, 1),))))
+    for r in rows:
+        t = (int(r["timestamp_ns"]) - t0) * 1e-9
+        x, y = float(r["gaze_x_px"]), float(r["gaze_y_px"])
+        f = max(k for k, ts in enumerate(ft) if ts <= int(r["timestamp_ns"]))
+        b = boxes[f]
+        inside = b[0] <= x <= b[2] and b[1] <= y <= b[3]
+        events.append((t, 2, GazeSample(t, x, y, 1.0 if r["worn"] == "255" else 0.0)))
+        events.append((t, 3, Decision(t, 1 if inside else None, {1: 0.1 if inside else 0.9}, "inside",
+                                      "cell phone" if inside else None)))
+    events.sort(key=lambda e: (e[0], e[1]))
+    return [e[2] for e in events], frames, boxes
+
+
+@pytest.mark.timeout(400)  # 144 frames of 1600×1200 encoded three times on a shared machine
+def test_real_neon_clip_h264_bag_is_small_and_faithful(shared_data: Path, tmp_path: Path) -> None:
+    import cv2
+
+    items, frames, boxes = _neon_items(shared_data / "neon_scene_phone_clip")
+    sizes = {}
+    for video in ("h264", "jpeg"):
+        with BagWriter(tmp_path / video, video=video) as w:  # type: ignore[arg-type]
+            for it in items:
+                w.write(it)
+        sizes[video] = sum(p.stat().st_size for p in (tmp_path / video).glob("*.mcap"))
+    assert sizes["h264"] < 0.15 * sizes["jpeg"], sizes  # measured: 3.5 MB vs 45.6 MB
+    got = [i for i in replay_bag(tmp_path / "h264") if isinstance(i, Frame)]
+    assert [(g.timestamp, g.index) for g in got] == [(i.timestamp, i.index) for i in items if isinstance(i, Frame)]
+    psnr = [cv2.PSNR(frames[g.index], g.image) for g in got]
+    assert np.mean(psnr) > 31.0 and min(psnr) > 28.0, (np.mean(psnr), min(psnr))  # measured 33.7, 31.1
+    # the annotated replay: the phone's box is green (the target) while the gaze is on it
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    mp4 = tmp_path / "neon.mp4"
+    assert replay_main(parser.parse_args([str(tmp_path / "h264"), "--video", str(mp4)])) == 0
+    video = _read_mp4(mp4)
+    assert len(video) == len(frames) == 144
+    decisions = [i for i in items if isinstance(i, Decision)]
+    for k in (40, 60, 90, 100, 130):
+        t = got[k].timestamp
+        dec = [d for d in decisions if d.timestamp <= t][-1]
+        x0, y0, x1, y1 = (int(round(v)) for v in boxes[k])
+        edge = video[k][(y0 + y1) // 2 - 20:(y0 + y1) // 2 + 20, x0 - 3:x0 + 4].reshape(-1, 3).astype(int)
+        green = ((edge[:, 1] > 180) & (edge[:, 0] < 120) & (edge[:, 2] < 120)).mean() > 0.1
+        cyan = ((edge[:, 0] > 200) & (edge[:, 1] > 150) & (edge[:, 2] < 100)).mean() > 0.1
+        assert (green, cyan) == ((True, False) if dec.target == 1 else (False, True)), (k, dec.target)

@@ -130,11 +130,13 @@ def build_overlay(
     banner_s: float = 1.0,
     min_confidence: float = 0.6,
     caption: str | None = None,
+    max_trail_points: int = 30,
 ) -> Overlay:
     """The overlay of one frame of ``size`` = (width, height) pixels.
 
     ``gaze`` are recent samples in time order (the last one is "now" unless ``now`` is given);
-    only those within ``trail_s`` before ``now`` form the trail. ``selections`` are recent
+    only those within ``trail_s`` before ``now`` form the trail (thinned evenly to at most
+    ``max_trail_points``, the newest kept: it keeps the bag's annotations small). ``selections`` are recent
     selections: those made in the ``banner_s`` seconds up to ``now`` get a banner.
     """
     w, h = int(size[0]), int(size[1])
@@ -163,6 +165,9 @@ def build_overlay(
         labels.append(Label(max(0.0, d.x0), y, text, text_px, color, COLORS["text_bg"]))
 
     trail = [g for g in pts if now - trail_s <= g.timestamp <= now]
+    if len(trail) > max_trail_points:  # 200 Hz gaze: 100 points in 0.5 s; ~30 draw the same line
+        step = len(trail) / (max_trail_points - 1)
+        trail = [trail[int(i * step)] for i in range(max_trail_points - 1)] + [trail[-1]]
     if len(trail) >= 2:
         lines.append(Polyline(tuple((g.x, g.y) for g in trail), COLORS["trail"], lw))
     current = next((g for g in reversed(pts) if g.timestamp <= now), None)

@@ -596,7 +596,8 @@ class BagReader:
     """Reads a gazeintent bag back as the items that were written.
 
     Frames come back decoded (H.264 or JPEG, whichever the bag holds; bags from before H.264
-    keep working) as :class:`Frame` items with the exact time and index the writer was given.
+    keep working) as :class:`Frame` items with the exact time and index the writer was given
+    (grey frames come back as 3-channel BGR from H.264).
     ``frames=False`` skips the images (and their decoding); ``decode=False`` yields the frames'
     times and indices with an empty (0×0×3) image, without decoding. Topics this package did not
     write, and the Foxglove annotations (derived from the other topics), are skipped.
