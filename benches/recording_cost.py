@@ -9,7 +9,9 @@ phone's box per frame (tests/data/neon_phone_boxes_hand.csv, track 1) and a deci
 sample (in or out of the box: the size of a decision does not depend on the method). PSNR is of
 the decoded bag frames against the decoded original MP4 frames (the originals are themselves
 H.264 from the Neon Companion). CPU is the process CPU time of ``BagWriter.write`` per frame
-(encoder threads included), a ratio between settings measured in the same run.
+(encoder threads included), a ratio between settings measured in the same run. Splits are made
+every 5 s of session time, as a live recording makes them (the bench runs slower than real time;
+each split starts with a keyframe, so wall-clock splits would inflate the H.264 size).
 
 Run: ``python benches/recording_cost.py [--seconds 60]`` and
 ``python benches/recording_cost.py --memory --seconds 180``. Needs ../shared/data.
@@ -114,8 +116,14 @@ def cost(seconds: float) -> None:
             bag = tmp / name.replace(" ", "_").replace("(", "").replace(")", "")
             n_frames = 0
             cpu = 0.0
-            with BagWriter(bag, flush_interval=5.0, **kw) as w:  # type: ignore[arg-type]
+            # splits every 5 s of *session* time, as live: the bench runs slower than real time,
+            # and a wall-clock flush would add keyframes (one per split) a live session does not have
+            with BagWriter(bag, flush_interval=1e9, **kw) as w:  # type: ignore[arg-type]
+                next_flush = 5.0
                 for it in session(frames, ft, gaze, boxes, seconds):
+                    if it.timestamp >= next_flush:  # type: ignore[attr-defined]
+                        w.flush()
+                        next_flush += 5.0
                     if isinstance(it, Frame):
                         n_frames += 1
                         c0 = time.process_time()
@@ -142,7 +150,7 @@ def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def memory(seconds: float, video: str, every: float = 30.0, trace: bool = True) -> None:
+def memory(seconds: float, video: str, every: float = 30.0, trace: bool = True, split: float = 5.0) -> None:
     """tracemalloc snapshots every ``every`` s of session: what grows in the recording path
     (``trace=False``: RSS only, at full speed)."""
     frames, ft, gaze, boxes = load_clip()
@@ -150,10 +158,14 @@ def memory(seconds: float, video: str, every: float = 30.0, trace: bool = True) 
     try:
         if trace:
             tracemalloc.start(8)  # deep enough to name the caller inside gazeintent; deeper is much slower
-        w = BagWriter(tmp / "bag", flush_interval=5.0, video=video)  # type: ignore[arg-type]
+        w = BagWriter(tmp / "bag", flush_interval=1e9, video=video)  # type: ignore[arg-type]
         snaps: list[tuple[float, tracemalloc.Snapshot, float]] = []
         next_snap = 10.0  # after warm-up (first split, encoder, typestore)
+        next_flush = split  # splits every `split` s of session time (live: 5 s; see cost())
         for it in session(frames, ft, gaze, boxes, seconds):
+            if it.timestamp >= next_flush:  # type: ignore[attr-defined]
+                w.flush()
+                next_flush += split
             w.write(it)  # type: ignore[arg-type]
             if it.timestamp >= next_snap:  # type: ignore[attr-defined]
                 gc.collect()
@@ -166,7 +178,8 @@ def memory(seconds: float, video: str, every: float = 30.0, trace: bool = True) 
         w.close()
         if not trace:
             (t0, _, r0), (t1, _, r1) = snaps[0], snaps[-1]
-            print(f"\nRSS {r0:.1f} -> {r1:.1f} MB over {t1 - t0:.0f} s of session = {(r1 - r0) * 1e3 / (t1 - t0):.1f} KB/s")
+            print(f"\nRSS {r0:.1f} -> {r1:.1f} MB over {t1 - t0:.0f} s of session = {(r1 - r0) * 1e3 / (t1 - t0):.1f} KB/s, "
+                  f"{(r1 - r0) * 1e3 / ((t1 - t0) / split):.1f} KB per split")
             return
         (t0, s0, r0), (t1, s1, r1) = snaps[0], snaps[-1]
         span = t1 - t0
@@ -192,9 +205,10 @@ def main() -> None:
     ap.add_argument("--video", default="h264", choices=("h264", "jpeg"), help="frames for --memory")
     ap.add_argument("--every", type=float, default=30.0, help="--memory: seconds of session between snapshots")
     ap.add_argument("--rss-only", action="store_true", help="--memory without tracemalloc (full speed, RSS only)")
+    ap.add_argument("--split", type=float, default=5.0, help="--memory: seconds of session per split (live: 5)")
     a = ap.parse_args()
     if a.memory:
-        memory(a.seconds, a.video, every=a.every, trace=not a.rss_only)
+        memory(a.seconds, a.video, every=a.every, trace=not a.rss_only, split=a.split)
     else:
         cost(a.seconds)
 

@@ -366,7 +366,11 @@ class BagWriter:
         self._conns: dict[str, Any] = {}
         self._split = 0
         self._split_opened = 0.0
-        self._files: list[dict[str, Any]] = []
+        # metadata.yaml is rewritten from these at every flush; per split only a small tuple is
+        # kept (name, start ns, duration ns, message count), not the split's parsed YAML (~8 KB)
+        self._files: list[tuple[str, int, int, int]] = []
+        self._topics: dict[str, dict[str, Any]] = {}
+        self._bag_format: tuple[Any, Any] | None = None  # (version, storage_identifier)
         self._last_ns = 0
         self._closed = False
         self.counts: dict[str, int] = {k: 0 for k in TOPICS}
@@ -522,37 +526,36 @@ class BagWriter:
             name = f"{self.path.name}_{self._split}.mcap"
             (d / meta["relative_file_paths"][0]).replace(self.path / name)
             shutil.rmtree(d)
-            meta["relative_file_paths"] = [name]
-            meta["files"][0]["path"] = name
-            self._files.append(meta)
+            f = meta["files"][0]
+            self._files.append((name, int(f["starting_time"]["nanoseconds_since_epoch"]),
+                                int(f["duration"]["nanoseconds"]), int(f["message_count"])))
+            if self._bag_format is None:
+                self._bag_format = (meta["version"], meta["storage_identifier"])
+            for t in meta["topics_with_message_count"]:
+                topic = self._topics.setdefault(t["topic_metadata"]["name"],
+                                                {"topic_metadata": t["topic_metadata"], "message_count": 0})
+                topic["message_count"] += int(t["message_count"])
             self._split += 1
             self.flushed += self._in_split
             self._in_split = 0
             self._write_metadata()
 
     def _write_metadata(self) -> None:
-        first = self._files[0]
-        topics: dict[str, dict[str, Any]] = {}
-        for f in self._files:
-            for t in f["topics_with_message_count"]:
-                name = t["topic_metadata"]["name"]
-                if name in topics:
-                    topics[name]["message_count"] += t["message_count"]
-                else:
-                    topics[name] = {"topic_metadata": t["topic_metadata"], "message_count": t["message_count"]}
-        start = min(f["starting_time"]["nanoseconds_since_epoch"] for f in self._files)
-        end = max(f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"] for f in self._files)
+        assert self._bag_format is not None
+        start = min(f[1] for f in self._files)
+        end = max(f[1] + f[2] for f in self._files)
         info = {
-            "version": first["version"],
-            "storage_identifier": first["storage_identifier"],
-            "relative_file_paths": [f["relative_file_paths"][0] for f in self._files],
+            "version": self._bag_format[0],
+            "storage_identifier": self._bag_format[1],
+            "relative_file_paths": [f[0] for f in self._files],
             "duration": {"nanoseconds": end - start},
             "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": sum(f["message_count"] for f in self._files),
-            "topics_with_message_count": list(topics.values()),
+            "message_count": sum(f[3] for f in self._files),
+            "topics_with_message_count": list(self._topics.values()),
             "compression_format": "",
             "compression_mode": "",
-            "files": [f["files"][0] for f in self._files],
+            "files": [{"path": f[0], "starting_time": {"nanoseconds_since_epoch": f[1]},
+                       "duration": {"nanoseconds": f[2]}, "message_count": f[3]} for f in self._files],
             "custom_data": None,
             "ros_distro": "rosbags",
         }
