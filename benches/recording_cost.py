@@ -13,8 +13,10 @@ H.264 from the Neon Companion). CPU is the process CPU time of ``BagWriter.write
 every 5 s of session time, as a live recording makes them (the bench runs slower than real time;
 each split starts with a keyframe, so wall-clock splits would inflate the H.264 size).
 
-Run: ``python benches/recording_cost.py [--seconds 60]`` and
-``python benches/recording_cost.py --memory --seconds 180``. Needs ../shared/data.
+Run: ``python benches/recording_cost.py [--seconds 60]``,
+``python benches/recording_cost.py --memory [--rss-only] --seconds 180`` and
+``python benches/recording_cost.py --writer-splits 60 --video h264|jpeg`` (writer alone, small
+synthetic frames, no ../shared needed). The others need ../shared/data.
 """
 
 from __future__ import annotations
@@ -198,6 +200,51 @@ def memory(seconds: float, video: str, every: float = 30.0, trace: bool = True, 
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def writer_memory(splits: int, video: str) -> None:
+    """tracemalloc over the writer alone: what each extra split leaves behind (small frames, so it
+    runs fast; 1 s splits of 200 Hz gaze and decisions and 30 fps 320×240 frames)."""
+    from gazeintent.sources.standin import card_image
+    from gazeintent.types import Selection
+
+    imgs = [card_image(320, 240, i) for i in range(30)]
+    tmp = Path(tempfile.mkdtemp(prefix="bagmem-"))
+    try:
+        tracemalloc.start(10)
+        w = BagWriter(tmp / "bag", flush_interval=1e9, video=video)  # type: ignore[arg-type]
+
+        def split(k: int) -> None:
+            for i in range(200):
+                t = k + i * 0.005
+                w.write(GazeSample(t, 100.0 + i, 100.0, 0.9))
+                w.write(Decision(t, 1, {1: 0.1}, "emd", "cup"))
+                if i % 7 == 0:
+                    w.write(Frame(t, k * 30 + i // 7, imgs[i // 7]))
+                    w.write(Detections(t, k * 30 + i // 7, (Detection(1, 2, 30, 40, "cup", 0.9, 41, 1),)))
+            if k % 10 == 0:
+                w.write(Selection(k + 0.5, 1, "cup", 0.9, k, k + 0.4))
+            w.flush()
+
+        for k in range(10):  # warm-up: typestore, serializers, encoder
+            split(k)
+        gc.collect()
+        s0, m0 = tracemalloc.take_snapshot(), tracemalloc.get_traced_memory()[0]
+        for k in range(10, 10 + splits):
+            split(k)
+        gc.collect()
+        s1, m1 = tracemalloc.take_snapshot(), tracemalloc.get_traced_memory()[0]
+        w.close()
+        print(f"{video}: traced growth {(m1 - m0) / 1e3:.1f} KB over {splits} splits = "
+              f"{(m1 - m0) / splits / 1e3:.2f} KB per split")
+        for d in sorted(s1.compare_to(s0, "traceback"), key=lambda d: d.size_diff, reverse=True)[:5]:
+            if d.size_diff <= 0:
+                break
+            fr = [f for f in d.traceback if "gazeintent" in f.filename or "rosbags" in f.filename] or list(d.traceback)
+            print(f"  +{d.size_diff / 1e3:7.1f} KB {d.count_diff:+5d} blocks  "
+                  + " <- ".join(f"{Path(f.filename).name}:{f.lineno}" for f in fr[:4]))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="session length (the clip is looped)")
@@ -206,8 +253,12 @@ def main() -> None:
     ap.add_argument("--every", type=float, default=30.0, help="--memory: seconds of session between snapshots")
     ap.add_argument("--rss-only", action="store_true", help="--memory without tracemalloc (full speed, RSS only)")
     ap.add_argument("--split", type=float, default=5.0, help="--memory: seconds of session per split (live: 5)")
+    ap.add_argument("--writer-splits", type=int, default=0, metavar="N",
+                    help="tracemalloc over the writer alone for N extra 1 s splits (small frames)")
     a = ap.parse_args()
-    if a.memory:
+    if a.writer_splits:
+        writer_memory(a.writer_splits, a.video)
+    elif a.memory:
         memory(a.seconds, a.video, every=a.every, trace=not a.rss_only, split=a.split)
     else:
         cost(a.seconds)

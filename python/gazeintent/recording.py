@@ -22,7 +22,7 @@ items carry them; the bag's log time is the wall clock at writing (strictly incr
 replay reproduces the write order).
 
 H.264 (libx264 through PyAV, ``tune=zerolatency``: no B-frames, one Annex B access unit per
-message, SPS/PPS in front of every IDR, as Foxglove's ``CompressedVideo`` asks) is ~13× smaller
+message, SPS/PPS in front of every IDR, as Foxglove's ``CompressedVideo`` asks) is ~14× smaller
 than JPEG at quality 85 on the Neon scene camera (docs/benchmarks.md, "Recording cost"). Every
 split starts with a fresh encoder, hence an IDR frame, so each split decodes on its own.
 
