@@ -181,6 +181,11 @@ def test_replay_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "blink_onset" in out and "SELECTED track 7 (cup), closure 0.60 s" in out
     assert png.stat().st_size > 10_000
     assert replay_main(parser.parse_args([str(tmp_path / "none")])) == 1
+    with BagWriter(tmp_path / "noframes", frames=False) as w:
+        for it in _session()[:50]:
+            w.write(it)
+    assert replay_main(parser.parse_args([str(tmp_path / "noframes"), "--video", str(tmp_path / "x.mp4")])) == 1
+    assert "no world" in capsys.readouterr().out and not (tmp_path / "x.mp4").exists()
 
 
 # -- H.264 frames --------------------------------------------------------------------------

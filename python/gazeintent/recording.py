@@ -773,6 +773,8 @@ def annotated_video(bag: str | Path, out: str | Path, items: Sequence[BagItem] |
     state = _SessionState(items, gesture=gesture)
     n_frames = BagReader(bag).topics()
     total = sum(v for k, v in n_frames.items() if k in (TOPICS["frame"][0], TOPICS["video"][0]))
+    if total == 0:
+        raise ValueError(f"{bag} holds no world frames (recorded with --no-frames-in-bag?): nothing to draw on")
     n = 0
     with VideoSink(out, codec=codec, blocking=True) as sink, \
             tqdm(total=total, disable=not progress, unit="frame", desc="video") as bar:
