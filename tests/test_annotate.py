@@ -137,3 +137,31 @@ def test_show_without_gui_says_so_once_and_goes_on(tmp_path: Path, caplog: pytes
     sink.on_frame(_frames(1)[0], [], None, [], None, [])
     sink.close()
     assert sink.written == 1
+
+
+def test_video_sink_drops_instead_of_blocking_the_live_loop(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import threading
+
+    gate, started = threading.Event(), threading.Event()
+    written: list[float] = []
+
+    class StalledDisk:  # an encoder that stalls on its first frame until the gate opens
+        def write(self, image: np.ndarray, t: float) -> None:
+            started.set()
+            gate.wait(30)
+            written.append(t)
+
+        def close(self) -> None:
+            pass
+
+    sink = VideoSink(tmp_path / "x.mp4", max_pending=3)
+    monkeypatch.setattr(sink, "_open", lambda w, h: StalledDisk())
+    frames = _frames(10)
+    sink.on_frame(frames[0], [], None, [], None, [])
+    assert started.wait(30)  # the worker holds frame 0; the queue takes 3 more, the rest are dropped
+    for f in frames[1:]:
+        sink.on_frame(f, [], None, [], None, [])
+    assert sink.dropped == 6
+    gate.set()
+    sink.close()
+    assert written == [f.timestamp for f in frames[:4]] and sink.written == 4
