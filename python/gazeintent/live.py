@@ -41,7 +41,15 @@ from typing import Any
 import numpy as np
 
 from gazeintent.pipeline import Pipeline, TrackedFrame
-from gazeintent.cli_args import frame_dim, keyword_or_existing_file, new_output_dir, pick_config_file, port, positive_float
+from gazeintent.cli_args import (
+    frame_dim,
+    int_range,
+    keyword_or_existing_file,
+    new_output_dir,
+    pick_config_file,
+    port,
+    positive_float,
+)
 from gazeintent.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
@@ -463,6 +471,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bag-flush", type=positive_float, default=5.0, metavar="S",
                         help="close a complete bag split every S seconds: a crash loses at most that much "
                              "(default 5)")
+    parser.add_argument("--bag-video", default="h264", choices=("h264", "jpeg"),
+                        help="world frames in the bag as H.264 (foxglove_msgs/CompressedVideo, default) or JPEG")
+    parser.add_argument("--bag-frame-rate", type=positive_float, default=None, metavar="HZ",
+                        help="store at most HZ frames per second (default: every frame)")
+    parser.add_argument("--bag-quality", type=int_range(0, 100), default=None, metavar="Q",
+                        help="h264: x264 CRF 0-51, lower is better (default 23); jpeg: quality 1-100 (default 85)")
     parser.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds")
     parser.add_argument("--localhost", "--loopback", action="store_true",
                         help="robot link on this machine only (DDS over loopback), whatever ROS_* discovery "
@@ -647,9 +661,10 @@ def main(args: argparse.Namespace) -> int:
             link = make_link(args.robot, localhost=args.localhost)
         writer = None
         if args.record is not None:
-            from gazeintent.recording import BagWriter
+            from gazeintent.recording import BagWriter, bag_writer_options
 
-            writer = BagWriter(args.record, flush_interval=args.bag_flush, frames=not args.no_frames_in_bag)
+            writer = BagWriter(args.record, flush_interval=args.bag_flush, frames=not args.no_frames_in_bag,
+                               **bag_writer_options(args))
     except Exception as e:  # configuration problems: say what to fix, before anything runs
         source.close()
         for part in (executor, link):
