@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from gazeintent.live import LiveLoop, sim_source
@@ -252,3 +253,65 @@ def test_async_recorder_bounds_waiting_frames(tmp_path: Path) -> None:
     # the first frame may already be with the stalled writer, so 3 or 4 got in; the rest were dropped
     assert len(frames) in (3, 4) and rec.dropped == 10 - len(frames)
     assert sum(isinstance(i, GazeSample) for i in items) == 5
+
+
+def test_run_video_writes_the_annotated_frames_as_processed(tmp_path: Path) -> None:
+    """``run --video``: every frame the detection worker processed, drawn with its boxes."""
+    import cv2
+
+    from gazeintent.annotate import VideoSink
+    from gazeintent.intent import GazeEMD
+
+    src, standin, scene, _ = sim_source(speed=4.0, attempts=1, seed=4)
+    boxes = scene.detections()
+    stop = threading.Event()
+    _stop_when_finished(standin, stop)
+    out = tmp_path / "run.mp4"
+    loop = LiveLoop(src, Pipeline(GazeEMD(), detector=lambda image: boxes, track=False, errors="count"),
+                    video=VideoSink(out))
+    try:
+        loop.run(duration=60, stop=stop)
+    finally:
+        loop.close()
+        standin.stop()
+    cap = cv2.VideoCapture(str(out))
+    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    assert n > 10 and loop.video.written == n
+    ok, first = cap.read()
+    assert ok and first.shape == scene.image.shape
+    # the first box's outline is drawn where the scene has its photograph's pixels
+    b = boxes[0]
+    edge = first[int((b.y0 + b.y1) / 2), int(b.x0)].astype(int)
+    raw = scene.image[int((b.y0 + b.y1) / 2), int(b.x0)].astype(int)
+    assert np.abs(edge - raw).sum() > 60
+
+
+def test_a_clock_epoch_of_the_source_is_recorded_in_the_bag(tmp_path: Path) -> None:
+    """Another client sets Pupil Capture's clock back while we record: the source re-bases its
+    timestamps (a new clock epoch) and the session bag says so."""
+    from _pupil_helpers import request, wait_until
+
+    from gazeintent.recording import SourceEvent
+    from gazeintent.sources import PupilCapture, PupilCaptureStandIn, synthetic_timeline
+
+    standin = PupilCaptureStandIn(synthetic_timeline(3.0, lambda t: (0.5, 0.5, 1.0), frame_size=(160, 120), t0=1000.0),
+                                  loop=True, wait_for_subscriber=True).start()
+    src = PupilCapture(port=standin.remote_port, heartbeat_interval=0.5, heartbeat_timeout=1.0)
+    bag = tmp_path / "epoch"
+    loop = LiveLoop(src, recorder=BagWriter(bag))
+    stop = threading.Event()
+    runner = threading.Thread(target=lambda: loop.run(duration=60, stop=stop, status_interval=0.1,
+                                                      on_status=lambda s: None), daemon=True)
+    runner.start()
+    try:
+        assert wait_until(lambda: src.status.received.get("gaze", 0) > 20, timeout=20)
+        assert request(standin.remote_port, "T 5.0") == "Timesync successful."
+        assert wait_until(lambda: len(src.status.epochs) == 1, timeout=20)
+    finally:
+        stop.set()
+        runner.join(timeout=20)
+        loop.close()
+        standin.stop()
+    events = [it for it in replay_bag(bag, frames=False) if isinstance(it, SourceEvent)]
+    assert [e.kind for e in events] == ["clock_epoch"]
+    assert "re-based" in events[0].detail and events[0].timestamp > 990.0

@@ -164,7 +164,8 @@ def build_overlay(
         y = d.y0 - 0.6 * text_px if d.y0 > 2 * text_px else d.y0 + 1.6 * text_px
         labels.append(Label(max(0.0, d.x0), y, text, text_px, color, COLORS["text_bg"]))
 
-    trail = [g for g in pts if now - trail_s <= g.timestamp <= now]
+    # Closed eyes and lost pupils give garbage positions: the trail shows usable gaze only.
+    trail = [g for g in pts if now - trail_s <= g.timestamp <= now and g.confidence >= min_confidence]
     if len(trail) > max_trail_points:  # 200 Hz gaze: 100 points in 0.5 s; ~30 draw the same line
         step = len(trail) / (max_trail_points - 1)
         trail = [trail[int(i * step)] for i in range(max_trail_points - 1)] + [trail[-1]]

@@ -30,6 +30,7 @@ import argparse
 import logging
 import math
 import queue
+import sys
 import threading
 import time
 from collections import deque
@@ -46,6 +47,7 @@ from gazeintent.cli_args import (
     int_range,
     keyword_or_existing_file,
     new_output_dir,
+    output_file,
     pick_config_file,
     port,
     positive_float,
@@ -243,6 +245,8 @@ class LiveLoop:
     when there is no executor; ``recorder`` a :class:`gazeintent.recording.BagWriter`.
     ``on_selection`` / ``on_pick`` are called (from the loop's and the executor's thread) the
     moment a selection is confirmed / a pick has ended, so a caller can show them at once.
+    ``video`` (a :class:`gazeintent.annotate.VideoSink`) gets every frame as it was processed,
+    with its objects, the decision, the gaze trail, the gesture state and recent selections.
     """
 
     def __init__(
@@ -254,6 +258,7 @@ class LiveLoop:
         recorder: Any | None = None,
         on_selection: Callable[[Selection], None] | None = None,
         on_pick: Callable[[Any], None] | None = None,
+        video: Any | None = None,
     ) -> None:
         self.source = source
         self.pipeline = pipeline
@@ -261,6 +266,9 @@ class LiveLoop:
         self.link = link
         self.on_selection = on_selection
         self.on_pick = on_pick
+        self.video = video  # gazeintent.annotate.VideoSink: every processed frame, annotated
+        self._recent_gaze: deque[GazeSample] = deque()
+        self._events_seen = (0, 0)  # (outages, clock epochs) of the source already recorded
         self.errors = DropCounter(log)
         self.worker = (DetectionWorker(pipeline.track, self.errors)
                        if pipeline is not None and pipeline.detector is not None else None)
@@ -299,6 +307,10 @@ class LiveLoop:
             return []
         if isinstance(item, GazeSample):
             self._gaze_rate.tick()
+            if self.video is not None:
+                self._recent_gaze.append(item)
+                while self._recent_gaze and self._recent_gaze[0].timestamp < item.timestamp - 1.0:
+                    self._recent_gaze.popleft()
         if self.pipeline is None:
             return []
         step = self.pipeline.feed(item)
@@ -323,6 +335,30 @@ class LiveLoop:
             from gazeintent.recording import Detections
 
             self.recorder.write(Detections(tracked.frame.timestamp, tracked.frame.index, tracked.objects))
+        if self.video is not None:
+            try:
+                self.video.on_frame(tracked.frame, tracked.objects, self.pipeline.decision, list(self._recent_gaze),
+                                    self.pipeline.gesture_state, self.selections[-3:])
+            except Exception as e:  # a full disk must not stop the loop
+                self.errors.drop("video", repr(e))
+
+    def _record_source_events(self, status: SourceStatus) -> None:
+        """Write outages and clock epochs the source reported since the last call to the bag."""
+        if self.recorder is None:
+            return
+        from gazeintent.recording import SourceEvent
+
+        epochs = getattr(status, "epochs", [])
+        n_gaps, n_epochs = self._events_seen
+        for gap in status.gaps[n_gaps:]:
+            self.recorder.write(SourceEvent(self.pipeline.decision.timestamp if self.pipeline is not None
+                                            and self.pipeline.decision is not None else 0.0,
+                                            "outage", f"the connection came back after {gap:.2f} s"))
+        for ep in epochs[n_epochs:]:
+            self.recorder.write(SourceEvent(ep.time, "clock_epoch",
+                                            f"epoch {ep.index}: the tracker clock went back {ep.jump:.3f} s after an "
+                                            f"outage of {ep.gap:.2f} s; timestamps re-based by {ep.shift:+.3f} s"))
+        self._events_seen = (len(status.gaps), len(epochs))
 
     def _selected(self, sel: Selection) -> None:
         """A confirmed selection: record it and hand it to the robot (never blocks)."""
@@ -364,6 +400,9 @@ class LiveLoop:
         else:
             target = f"{d.label or ''}#{d.target}"
         errors = self.errors.snapshot()
+        self._record_source_events(self.source.status)
+        if self.video is not None and getattr(self.video, "dropped", 0):
+            errors["video frames dropped"] = self.video.dropped
         if self.recorder is not None and self.recorder.dropped:
             errors["recorder_dropped"] = self.recorder.dropped
         return LiveStatus(
@@ -412,7 +451,13 @@ class LiveLoop:
                 self.executor.close()
             except Exception as e:
                 log.warning("closing the pick executor: %r", e)
+        if self.video is not None:
+            try:
+                self.video.close()
+            except Exception as e:
+                log.warning("closing the video: %r", e)
         if self.recorder is not None:
+            self._record_source_events(self.source.status)
             self.recorder.close()
         if self.link is not None:
             self.link.close()
@@ -471,6 +516,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bag-flush", type=positive_float, default=5.0, metavar="S",
                         help="close a complete bag split every S seconds: a crash loses at most that much "
                              "(default 5)")
+    parser.add_argument("--video", type=output_file, default=None, metavar="OUT.mp4",
+                        help="write the annotated world frames as processed (gaze and trail, boxes with track id, "
+                             "label and distance, the decision, the gesture state, selections) to this MP4")
+    parser.add_argument("--show", action="store_true",
+                        help="show the annotated frames in a window (where OpenCV has a GUI; the headless build "
+                             "has none and says so)")
     parser.add_argument("--bag-video", default="h264", choices=("h264", "jpeg"),
                         help="world frames in the bag as H.264 (foxglove_msgs/CompressedVideo, default) or JPEG")
     parser.add_argument("--bag-frame-rate", type=positive_float, default=None, metavar="HZ",
@@ -630,6 +681,8 @@ def main(args: argparse.Namespace) -> int:
 
     link: Any = None
     executor: Any = None
+    video: Any = None
+    writer: Any = None
     try:
         detector = _detector(args, scene)
         pipeline = None
@@ -659,15 +712,21 @@ def main(args: argparse.Namespace) -> int:
             from gazeintent.robot import make_link
 
             link = make_link(args.robot, localhost=args.localhost)
-        writer = None
         if args.record is not None:
             from gazeintent.recording import BagWriter, bag_writer_options
 
             writer = BagWriter(args.record, flush_interval=args.bag_flush, frames=not args.no_frames_in_bag,
                                **bag_writer_options(args))
+        if (args.video is not None or args.show) and pipeline is None:
+            raise ValueError("--video/--show draw the frames the detector processed: they need a detector "
+                             "(--detector default|PATH|scene, not none)")
+        if args.video is not None or args.show:
+            from gazeintent.annotate import VideoSink
+
+            video = VideoSink(args.video, show=args.show)
     except Exception as e:  # configuration problems: say what to fix, before anything runs
         source.close()
-        for part in (executor, link):
+        for part in (executor, link, video, writer):
             if part is not None:
                 part.close()
         if standin is not None:
@@ -684,12 +743,18 @@ def main(args: argparse.Namespace) -> int:
         console.print(Text(f"pick {getattr(p, 'label', '?')}: {getattr(status, 'value', status)} — "
                            f"{getattr(p, 'reason', '')}"))
 
-    loop = LiveLoop(source, pipeline, executor, link, writer, on_selection=show_selection, on_pick=show_pick)
+    loop = LiveLoop(source, pipeline, executor, link, writer, on_selection=show_selection, on_pick=show_pick,
+                    video=video)
     try:
-        with Live(Text("starting…"), console=console, refresh_per_second=4, transient=False) as live:
-            final = loop.run(duration=args.duration, on_status=lambda s: live.update(Text(s.line())))
-            live.update(Text(final.line()))
-        console.line()
+        if console.is_terminal:
+            with Live(Text("starting…"), console=console, refresh_per_second=4, transient=False) as live:
+                final = loop.run(duration=args.duration, on_status=lambda s: live.update(Text(s.line())))
+                live.update(Text(final.line()))
+            console.line()
+        else:  # piped or logged: whole status lines every 5 s, never cropped or wrapped
+            final = loop.run(duration=args.duration, status_interval=5.0,
+                             on_status=lambda s: print(s.line(), file=sys.stderr, flush=True))
+            print(final.line(), file=sys.stderr, flush=True)
     finally:
         loop.close()
         if standin is not None:
@@ -697,4 +762,6 @@ def main(args: argparse.Namespace) -> int:
     console.print(Text(f"{len(loop.selections)} selection(s), {len(loop.picks)} pick(s)"))
     if args.record is not None:
         console.print(f"session recorded to {args.record}")
+    if args.video is not None:
+        console.print(f"annotated video written to {args.video} ({video.written} frames)")
     return 0

@@ -13,6 +13,8 @@ What a bag holds (topic: message type — content):
 * ``/gazeintent/detections``: ``gazeintent_msgs/msg/DetectionArray`` — tracked boxes per frame
 * ``/gazeintent/decisions``: ``gazeintent_msgs/msg/Decision`` — GazeEMD's output per gaze sample
 * ``/gazeintent/selections``: ``gazeintent_msgs/msg/Selection`` — confirmed choices
+* ``/gazeintent/source_events``: ``gazeintent_msgs/msg/SourceEvent`` — outages and tracker clock epochs
+  (a restarted Pupil Capture: later timestamps are re-based)
 
 Frames use standard types so Foxglove (and, for JPEG, ``rqt_image_view``) shows them; the rest
 are small ``gazeintent_msgs`` types and the ``foxglove_msgs`` types (definitions below, embedded
@@ -54,7 +56,7 @@ import yaml
 from gazeintent.cli_args import existing_dir, output_file
 from gazeintent.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
-__all__ = ["Detections", "BagWriter", "BagReader", "H264Encoder", "H264Decoder", "overlay_to_annotations",
+__all__ = ["Detections", "SourceEvent", "BagWriter", "BagReader", "H264Encoder", "H264Decoder", "overlay_to_annotations",
            "replay_bag", "rerun", "RerunResult", "TOPICS", "MSG_DEFS", "FOXGLOVE_MSG_DEFS", "make_typestore",
            "annotated_video", "add_arguments", "bag_writer_options", "main"]
 
@@ -107,6 +109,12 @@ string label
 float64 confidence
 float64 closure_start
 float64 closure_end
+""",
+    "gazeintent_msgs/msg/SourceEvent": """# Something the eye-tracker source reported: an outage that ended, or a new clock epoch (the
+# tracker's clock went back, e.g. a restarted Pupil Capture; later timestamps are re-based).
+float64 timestamp  # s, on the delivered (re-based) timeline
+string kind        # outage | clock_epoch
+string detail
 """,
 }
 
@@ -176,6 +184,7 @@ TOPICS: dict[str, tuple[str, str]] = {
     "detections": ("/gazeintent/detections", "gazeintent_msgs/msg/DetectionArray"),
     "decision": ("/gazeintent/decisions", "gazeintent_msgs/msg/Decision"),
     "selection": ("/gazeintent/selections", "gazeintent_msgs/msg/Selection"),
+    "source_event": ("/gazeintent/source_events", "gazeintent_msgs/msg/SourceEvent"),
 }
 _BY_TOPIC = {topic: key for key, (topic, _) in TOPICS.items()}
 WORLD_FRAME_ID = "world_camera"
@@ -190,7 +199,18 @@ class Detections:
     detections: tuple[Detection, ...]
 
 
-BagItem = Union[GazeSample, EyeEvent, Frame, Detections, Decision, Selection]
+@dataclass(frozen=True, slots=True)
+class SourceEvent:
+    """A source's health event worth keeping with the session: ``kind`` "outage" (the connection
+    came back after ``detail``) or "clock_epoch" (the tracker's clock went back; timestamps from
+    ``timestamp`` on are re-based)."""
+
+    timestamp: float
+    kind: str
+    detail: str
+
+
+BagItem = Union[GazeSample, EyeEvent, Frame, Detections, Decision, Selection, SourceEvent]
 
 
 def make_typestore() -> Any:
@@ -421,6 +441,9 @@ class BagWriter:
                 timestamp=float(item.timestamp), track_id=int(item.track_id), label=item.label,
                 confidence=float(item.confidence), closure_start=float(item.closure_start),
                 closure_end=float(item.closure_end)))
+        elif isinstance(item, SourceEvent):
+            self._put("source_event", s[TOPICS["source_event"][1]](
+                timestamp=float(item.timestamp), kind=str(item.kind), detail=str(item.detail)))
         else:
             raise TypeError(f"cannot record a {type(item).__name__}")
 
@@ -681,6 +704,8 @@ class BagReader:
                                    m.method, m.label if m.has_label else None)
                 elif key == "selection":
                     yield Selection(m.timestamp, m.track_id, m.label, m.confidence, m.closure_start, m.closure_end)
+                elif key == "source_event":
+                    yield SourceEvent(m.timestamp, m.kind, m.detail)
 
 
 def replay_bag(path: str | Path, frames: bool = True) -> Iterator[BagItem]:
@@ -893,6 +918,8 @@ def _timeline(items: list[BagItem]) -> list[tuple[float, str]]:
             last_target = it.target
             out.append((it.timestamp, f"looks at {it.target} ({it.label})" if it.target is not None
                         else "looks at nothing"))
+        elif isinstance(it, SourceEvent):
+            out.append((it.timestamp, f"source {it.kind}: {it.detail}"))
         elif isinstance(it, Selection):
             out.append((it.timestamp, f"SELECTED track {it.track_id} ({it.label}), closure "
                                       f"{it.closure_end - it.closure_start:.2f} s"))
