@@ -153,7 +153,6 @@ def plot(rows: list[dict[str, float | int | str]], path: Path) -> None:
         ax.set_xticks(x, [str(r["objects"]) for r in rs])
         ax.set_xlabel("objects (200×200 px boxes, all moved)")
         ax.set_title(size)
-        ax.set_yscale("log")
     axes[0].set_ylabel("ms per world frame (left bar: loop thread, right: worker)")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles[: len(stages) + 1], labels[: len(stages) + 1], loc="lower center", ncol=3, fontsize=8)
@@ -169,8 +168,9 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=5, help="timed repeats per stage (median)")
     ap.add_argument("--plot", type=Path, default=None, help="write the stacked-bar plot here")
     ap.add_argument("--json", type=Path, default=None, help="write the rows as JSON here")
+    ap.add_argument("--from-json", type=Path, default=None, help="plot rows written by an earlier --json run")
     a = ap.parse_args()
-    rows = measure(a.repeats)
+    rows = json.loads(a.from_json.read_text()) if a.from_json is not None else measure(a.repeats)
     if a.plot is not None:
         plot(rows, a.plot)
         print(f"wrote {a.plot}")

@@ -7,8 +7,19 @@ re-exported here. The Python layer holds I/O, state machines, orchestration and 
 
 from __future__ import annotations
 
-from gazeintent._core import *  # noqa: F401,F403  (the kernel API, documented in _core.pyi)
-from gazeintent._core import __version__
+from gazeintent._core import (  # the kernel API, documented in _core.pyi
+    __version__,
+    bhattacharyya,
+    emd,
+    emd_1d,
+    emd_1d_batch,
+    emd_batch,
+    kl_divergence,
+    nearest,
+    sample_hypothetic_gaze,
+    saliency_vsf,
+    signature,
+)
 from gazeintent.classifiers import make_classifier
 from gazeintent.gesture import GestureConfig, GestureConfirmer
 from gazeintent.decision import DecisionModel, default_classifier
@@ -26,6 +37,18 @@ from gazeintent.types import (
 
 __all__ = [
     "__version__",
+    # kernels (Rust, gazeintent._core)
+    "saliency_vsf",
+    "sample_hypothetic_gaze",
+    "signature",
+    "emd",
+    "emd_1d",
+    "emd_batch",
+    "emd_1d_batch",
+    "kl_divergence",
+    "bhattacharyya",
+    "nearest",
+    # the Python layer
     "GazeEMD",
     "GazeEMDConfig",
     "Pipeline",

@@ -1,5 +1,8 @@
 """Type stubs of the Rust extension module ``gazeintent._core``."""
 
+from collections.abc import Sequence
+from typing import Literal, overload
+
 import numpy as np
 import numpy.typing as npt
 
@@ -63,21 +66,7 @@ def sample_hypothetic_gaze(
     The GIL is released while the points are drawn.
     """
 
-# ---------------------------------------------------------------- end of saliency and sampling
-
-
-
-
-
-
-
-
-
 # ---------------------------------------------------------------- signatures, EMD, divergences, 1-NN
-# (signature, emd, emd_1d, emd_batch, kl_divergence, bhattacharyya, nearest)
-
-from collections.abc import Sequence
-from typing import Literal, overload
 
 _F = npt.NDArray[np.float64]
 _ArrayIn = npt.ArrayLike
@@ -148,4 +137,3 @@ def nearest(
     measure="emd": exact 1-D form for 1-D equal masses, simplex otherwise; "kl"/"bhattacharyya":
     weights are aligned histograms (positions ignored, may be None)."""
 
-# ---------------------------------------------------------------- end of signatures, EMD, divergences, 1-NN
