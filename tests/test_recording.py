@@ -492,37 +492,23 @@ def test_replay_video_draws_the_recorded_session(tmp_path: Path, capsys: pytest.
 
 def _neon_items(d: Path) -> tuple[list, list[np.ndarray], dict[int, tuple[float, float, float, float]]]:
     """The Neon clip as the live loop records it: frames, 200 Hz gaze, the hand-drawn phone box of
-    each frame (track 1) and a decision per sample (gaze inside the box or not)."""
-    import csv
+    each frame (track 1, tests/data/boxes_hand_neon_scene_phone_clip.csv via gazeintent.realdata)
+    and a decision per sample (gaze inside the box or not)."""
+    from gazeintent.realdata import NEON_CLIP, load_clip
 
-    import cv2
-
-    from gazeintent.realclip import VIDEO, load_boxes
-
-    boxes, _ = load_boxes("hand")
-    cap = cv2.VideoCapture(str(d / VIDEO))
-    frames = []
-    while (r := cap.read())[0]:
-        frames.append(r[1])
-    with (d / "scene_frame_timestamps.csv").open() as fh:
-        ft = [int(r["timestamp_ns"]) for r in csv.DictReader(fh)]
-    with (d / "gaze.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
-    t0 = ft[0]
+    clip = load_clip(NEON_CLIP, d.parent)
+    frames = [clip.frame(i) for i in range(clip.n_frames)]
+    boxes = {i: (b.x0, b.y0, b.x1, b.y1) for i, objs in enumerate(clip.boxes) for b in [objs["cell phone"]]}
     events: list = []
-    for i, t in enumerate(ft):
-        events.append(((t - t0) * 1e-9, 0, Frame((t - t0) * 1e-9, i, frames[i])))
-        b = boxes[i]
-        events.append(((t - t0) * 1e-9, 1, Detections((t - t0) * 1e-9, i, (Detection(*b, "cell phone", 1.0, 67, 1),))))
-    for r in rows:
-        t = (int(r["timestamp_ns"]) - t0) * 1e-9
-        x, y = float(r["gaze_x_px"]), float(r["gaze_y_px"])
-        f = max(k for k, ts in enumerate(ft) if ts <= int(r["timestamp_ns"]))
+    for i, t in enumerate(clip.frame_timestamps.tolist()):
+        events.append((t, 0, Frame(t, i, frames[i])))
+        events.append((t, 1, Detections(t, i, (Detection(*boxes[i], "cell phone", 1.0, 67, 1),))))
+    for s, f in zip(clip.samples, clip.sample_frame.tolist()):
         b = boxes[f]
-        inside = b[0] <= x <= b[2] and b[1] <= y <= b[3]
-        events.append((t, 2, GazeSample(t, x, y, 1.0 if r["worn"] == "255" else 0.0)))
-        events.append((t, 3, Decision(t, 1 if inside else None, {1: 0.1 if inside else 0.9}, "inside",
-                                      "cell phone" if inside else None)))
+        inside = b[0] <= s.x <= b[2] and b[1] <= s.y <= b[3]
+        events.append((s.timestamp, 2, s))
+        events.append((s.timestamp, 3, Decision(s.timestamp, 1 if inside else None, {1: 0.1 if inside else 0.9},
+                                                "inside", "cell phone" if inside else None)))
     events.sort(key=lambda e: (e[0], e[1]))
     return [e[2] for e in events], frames, boxes
 
