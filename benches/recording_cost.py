@@ -5,7 +5,7 @@ frame setting (JPEG as before, H.264 as now, and lower-rate variants), plus the 
 recording path (``--memory``: tracemalloc snapshots while a BagWriter is fed for ``--seconds``).
 
 The session is what ``gazeintent run --record`` writes: 200 Hz gaze, every world frame, the
-phone's box per frame (tests/data/neon_phone_boxes_hand.csv, track 1) and a decision per gaze
+phone's box per frame (tests/data/boxes_hand_neon_scene_phone_clip.csv, track 1) and a decision per gaze
 sample (in or out of the box: the size of a decision does not depend on the method). PSNR is of
 the decoded bag frames against the decoded original MP4 frames (the originals are themselves
 H.264 from the Neon Companion). CPU is the process CPU time of ``BagWriter.write`` per frame
@@ -22,7 +22,6 @@ synthetic frames, no ../shared needed). The others need ../shared/data.
 from __future__ import annotations
 
 import argparse
-import csv
 import gc
 import resource
 import shutil
@@ -35,34 +34,23 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from gazeintent.data_paths import shared_data_dir
-from gazeintent.realclip import CLIP, VIDEO, load_boxes
 from gazeintent.recording import BagReader, BagWriter, Detections
 from gazeintent.types import Decision, Detection, Frame, GazeSample
 
 
 def load_clip() -> tuple[list[np.ndarray], np.ndarray, np.ndarray, dict[int, tuple[float, float, float, float]]]:
-    """Frames, frame times (s), gaze rows (t, x, y, worn) and the hand-drawn phone boxes."""
-    root = shared_data_dir()
-    if root is None or not (root / CLIP).is_dir():
-        raise SystemExit(f"{CLIP} not found in ../shared/data (or $GAZEINTENT_SHARED_DATA)")
-    d = root / CLIP
-    cap = cv2.VideoCapture(str(d / VIDEO))
-    frames = []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        frames.append(f)
-    with (d / "scene_frame_timestamps.csv").open() as fh:
-        ft = np.array([int(r["timestamp_ns"]) for r in csv.DictReader(fh)], dtype=np.int64)
-    with (d / "gaze.csv").open() as fh:
-        g = np.array([[int(r["timestamp_ns"]), float(r["gaze_x_px"]), float(r["gaze_y_px"]), int(r["worn"])]
-                      for r in csv.DictReader(fh)], dtype=np.float64)
-    t0 = ft[0]
-    g[:, 0] = (g[:, 0] - t0) * 1e-9
-    boxes, _ = load_boxes("hand")
-    return frames, (ft - t0) * 1e-9, g, boxes
+    """Frames, frame times (s), gaze rows (t, x, y, worn) and the hand-drawn phone boxes
+    (gazeintent.realdata: tests/data/boxes_hand_neon_scene_phone_clip.csv)."""
+    from gazeintent.realdata import NEON_CLIP, load_clip as load_real_clip
+
+    try:
+        clip = load_real_clip(NEON_CLIP)
+    except FileNotFoundError as e:
+        raise SystemExit(str(e)) from None
+    frames = [clip.frame(i) for i in range(clip.n_frames)]
+    g = np.array([[s.timestamp, s.x, s.y, 255 if s.confidence > 0 else 0] for s in clip.samples], dtype=np.float64)
+    boxes = {i: (b.x0, b.y0, b.x1, b.y1) for i, objs in enumerate(clip.boxes) for b in [objs["cell phone"]]}
+    return frames, np.asarray(clip.frame_timestamps, dtype=np.float64), g, boxes
 
 
 def session(frames: list[np.ndarray], ft: np.ndarray, gaze: np.ndarray,
