@@ -33,7 +33,7 @@ def test_demo_ground_truth_boxes(tmp_path, capsys):
     t = s["selections_vs_intended"]
     assert t["attempts"] == len(s["intended_selections"]) == 2
     assert t["correct"] + t["deletion_classification"] + t["deletion_detection"] == 2
-    assert set(s["kappa_multiclass"]) == {"emd", "fixation_online"}
+    assert set(s["kappa_multiclass"]) == {s["classifier"], "fixation_online"}
     assert (tmp_path / "scene.png").stat().st_size > 20000
     # Every confirmed selection reached the robot executor (dry run, nothing sent).
     assert len(s["picks"]) == len(s["selected"])

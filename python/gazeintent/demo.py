@@ -108,13 +108,13 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
     det_every = max(1, int(round(FRAME_HZ / DETECTOR_HZ)))  # the tracker carries boxes in between
     # The one per-sample step (gazeintent.pipeline), with the detector and tracker when there is
     # a detector; the fixation baseline gets the very same tracked objects.
-    emd_pipe = Pipeline(default_classifier(camera(), seed=seed), GestureConfirmer(),
+    main_pipe = Pipeline(default_classifier(camera(), seed=seed), GestureConfirmer(),
                         detector=detector.detect if detector is not None else None, detect_every=det_every)
     fix_pipe = Pipeline(FixationClassifier(camera()))
     # track id -> scene object id (by IoU with the ground-truth boxes), for scoring only.
     track_to_obj: dict[int, int] = {}
     n = len(rec)
-    pred_emd = np.full(n, -1)
+    pred_main = np.full(n, -1)
     pred_fix = np.full(n, -1)
     selections: list[Selection] = []
     picks: list[dict[str, Any]] = []
@@ -124,7 +124,7 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
     for item in tqdm(items, desc="demo", disable=not progress, unit="item", mininterval=0.5, total=None):
         if isinstance(item, TrackedFrame):
             # With a detector the scene's true boxes are not used: the detector sees the frame.
-            tracked = emd_pipe.track(item.frame) if detector is not None else item
+            tracked = main_pipe.track(item.frame) if detector is not None else item
             dets = tracked.objects
             for d in dets:
                 if d.track_id is not None and d.track_id not in track_to_obj:
@@ -132,19 +132,20 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
                     if _iou(best.box, _box(d)) > 0.3:
                         track_to_obj[d.track_id] = best.object_id
             item = tracked
-        step = emd_pipe.feed(item)
+        step = main_pipe.feed(item)
         d_fix = fix_pipe.feed(item).decision
         for sel in step.selections:
             selections.append(sel)
-            picks.append(_submit(executor, link, sel, emd_pipe.object(sel.track_id), robot_note))
+            picks.append(_submit(executor, link, sel, main_pipe.object(sel.track_id), robot_note))
         if isinstance(item, GazeSample):
-            d_emd = step.decision
-            pred_emd[i] = track_to_obj.get(d_emd.target, -1) if d_emd is not None and d_emd.target is not None else -1
+            d_main = step.decision
+            pred_main[i] = track_to_obj.get(d_main.target, -1) if d_main is not None and d_main.target is not None else -1
             pred_fix[i] = track_to_obj.get(d_fix.target, -1) if d_fix is not None and d_fix.target is not None else -1
             i += 1
     valid = ~rec.blink
     kap = {}
-    for name, pred in (("emd", pred_emd), ("fixation_online", pred_fix)):
+    method = main_pipe.classifier.method  # the default classifier's name ("model": the decision model)
+    for name, pred in ((method, pred_main), ("fixation_online", pred_fix)):
         # Multi-class agreement (which object, or none) over non-blink samples.
         from sklearn.metrics import cohen_kappa_score
 
@@ -165,10 +166,11 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
         "selections_vs_intended": table,
         "kappa_multiclass": kap,
         "kappa_per_object": {names[o.object_id]: {m: kappa((rec.label == o.object_id)[valid], (p == o.object_id)[valid])
-                                                  for m, p in (("emd", pred_emd), ("fixation_online", pred_fix))} for o in found},
+                                                  for m, p in ((method, pred_main), ("fixation_online", pred_fix))} for o in found},
         "robot": robot_note,
         "picks": picks,
-        "gaze_dropped": emd_pipe.classifier.dropped,  # type: ignore[attr-defined]
+        "classifier": method,
+        "gaze_dropped": getattr(main_pipe.classifier, "dropped", {}),
         "samples": int(n),
         "simulated_seconds": float(n / 200.0),
         "elapsed_s": round(time.perf_counter() - t_start, 2),
@@ -178,7 +180,7 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
             link.close()
         except Exception:  # closing a dry-run link must not fail the demo
             pass
-    _plot(scene, rec, pred_emd, list(dets), track_to_obj, out / "scene.png", box_source)
+    _plot(scene, rec, pred_main, list(dets), track_to_obj, out / "scene.png", box_source)
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     return summary
 
@@ -302,7 +304,9 @@ def main(args: argparse.Namespace) -> int:
     print(f"attempts {t['attempts']}: correct {t['correct']}, wrong object {t['deletion_classification']}, "
           f"gesture missed {t['deletion_detection']}, unintended {t['insertions']} "
           f"(closures {', '.join(f'{c:.2f}' for c in s['closure_durations_s'])} s)")
-    print(f"Cohen's kappa (which object, per sample): EMD {s['kappa_multiclass']['emd']:.3f} vs online fixation {s['kappa_multiclass']['fixation_online']:.3f}")
+    k = s["kappa_multiclass"]
+    print(f"Cohen's kappa (which object, per sample): {s['classifier']} (the default classifier) {k[s['classifier']]:.3f} "
+          f"vs online fixation {k['fixation_online']:.3f}")
     print(f"robot: {s['robot']}; picks: {', '.join(p['status'] for p in s['picks']) or '(none)'}")
     print(f"wrote {args.out / 'summary.json'} and {args.out / 'scene.png'} ({s['elapsed_s']:.1f} s)")
     return 0
