@@ -79,11 +79,22 @@ class GazeEMDConfig:
     normalize: bool = True
     box_tolerance: float = 0.5
 
+    def __post_init__(self) -> None:
+        _check_kind(self.measure, self.signature)
+        if not (self.bin_width > 0 and math.isfinite(self.bin_width)):
+            raise ValueError(f"bin_width must be a positive number, got {self.bin_width!r}")
+        if math.isnan(self.threshold):
+            raise ValueError("threshold must not be NaN")
+        # numpy scalars and ints in, plain Python numbers out (the fields are read per sample)
+        for name, kind in (("l", int), ("k", int), ("bin_width", float), ("threshold", float), ("normalize", bool)):
+            object.__setattr__(self, name, kind(getattr(self, name)))
+
     @classmethod
     def for_measure(cls, measure: Measure = "emd", signature: SignatureKind = "radial", **overrides: Any) -> GazeEMDConfig:
         """The tuned configuration of ``measure`` × ``signature``, with ``overrides`` applied
         (None values are ignored). Raises ValueError for a combination that was never tuned,
         unless both ``bin_width`` and ``threshold`` are given."""
+        _check_kind(measure, signature)
         given = {k: v for k, v in overrides.items() if v is not None}
         unknown = set(given) - set(cls.__dataclass_fields__)
         if unknown:
@@ -101,6 +112,13 @@ class GazeEMDConfig:
         if signature == "2d":
             base["l"] = 8000
         return cls(**{**base, **given})
+
+
+def _check_kind(measure: str, signature: str) -> None:
+    if measure not in ("emd", "kl", "bhattacharyya"):
+        raise ValueError(f"measure must be 'emd', 'kl' or 'bhattacharyya', got {measure!r}")
+    if signature not in ("radial", "2d"):
+        raise ValueError(f"signature must be 'radial' or '2d', got {signature!r}")
 
 
 # The paper's EMD with radial signatures: the defaults of GazeEMD().
@@ -158,38 +176,16 @@ class GazeEMD:
         config: GazeEMDConfig | None = None,
     ) -> None:
         if config is None:
-            if measure not in ("emd", "kl", "bhattacharyya"):
-                raise ValueError(f"measure must be 'emd', 'kl' or 'bhattacharyya', got {measure!r}")
-            if signature not in ("radial", "2d"):
-                raise ValueError(f"signature must be 'radial' or '2d', got {signature!r}")
             config = GazeEMDConfig.for_measure(
                 measure, signature, l=l, k=k, bin_width=bin_width, threshold=threshold,
                 min_confidence=min_confidence, seed=seed, normalize=normalize, box_tolerance=box_tolerance)
         self.config = config
-        l, k, bin_width, threshold = config.l, config.k, config.bin_width, config.threshold
-        measure, signature, seed = config.measure, config.signature, config.seed
-        min_confidence, normalize, box_tolerance = config.min_confidence, config.normalize, config.box_tolerance
-        if measure not in ("emd", "kl", "bhattacharyya"):
-            raise ValueError(f"measure must be 'emd', 'kl' or 'bhattacharyya', got {measure!r}")
-        if signature not in ("radial", "2d"):
-            raise ValueError(f"signature must be 'radial' or '2d', got {signature!r}")
-        if not (bin_width > 0 and math.isfinite(bin_width)):
-            raise ValueError(f"bin_width must be a positive number, got {bin_width!r}")
-        if math.isnan(threshold):
-            raise ValueError("threshold must not be NaN")
-        self.l, self.k = int(l), int(k)
-        self.bin_width = float(bin_width)
-        self.threshold = float(threshold)
-        self.measure: Measure = measure
-        self.signature: SignatureKind = signature
-        self.normalize = bool(normalize)
-        self.method = measure if signature == "radial" else f"{measure}-2d"
         if cache is None:
-            cache = HypothesisCache(self.l, self.k, seed=seed, box_tolerance=box_tolerance)
-        elif (cache.l, cache.k) != (self.l, self.k):
-            raise ValueError(f"shared cache has l={cache.l}, k={cache.k}; classifier wants l={self.l}, k={self.k}")
+            cache = HypothesisCache(config.l, config.k, seed=config.seed, box_tolerance=config.box_tolerance)
+        elif (cache.l, cache.k) != (config.l, config.k):
+            raise ValueError(f"shared cache has l={cache.l}, k={cache.k}; classifier wants l={config.l}, k={config.k}")
         self.cache = cache
-        self.window = GazeWindow(self.k, min_confidence)
+        self.window = GazeWindow(config.k, config.min_confidence)
         self._detections: list[Detection] = []
         self._ids: list[int] = []
         self._stack_key: tuple[int, tuple[int, ...]] | None = None
@@ -198,6 +194,47 @@ class GazeEMD:
         self._hyps: list[Hypothesis | None] | None = None
         self._id_set: set[int] = set()
         self._w_g: dict[tuple[int, int], np.ndarray] = {}
+
+    # The parameters, read from the configuration (one source of truth).
+    @property
+    def l(self) -> int:  # noqa: E743 - the paper's name
+        """Number of most salient pixels kept."""
+        return self.config.l
+
+    @property
+    def k(self) -> int:
+        """Hypothetic gaze points drawn, and the gaze window's length in samples."""
+        return self.config.k
+
+    @property
+    def bin_width(self) -> float:
+        """Histogram bin width (box diagonals if normalised, else pixels)."""
+        return self.config.bin_width
+
+    @property
+    def threshold(self) -> float:
+        """The null-rejection threshold on the distance."""
+        return self.config.threshold
+
+    @property
+    def measure(self) -> Measure:
+        """emd, kl or bhattacharyya."""
+        return self.config.measure
+
+    @property
+    def signature(self) -> SignatureKind:
+        """radial or 2d."""
+        return self.config.signature
+
+    @property
+    def normalize(self) -> bool:
+        """Whether distances are divided by the box diagonal."""
+        return self.config.normalize
+
+    @property
+    def method(self) -> str:
+        """The name in decisions: the measure, with "-2d" for 2-D signatures."""
+        return self.config.measure if self.config.signature == "radial" else f"{self.config.measure}-2d"
 
     # ------------------------------------------------------------------ public API
     def update(
@@ -245,8 +282,9 @@ class GazeEMD:
             self.window.last_timestamp if math.isfinite(self.window.last_timestamp) else self._timestamp
         )
         self._timestamp = ts
+        method = self.method
         if not self._detections:
-            return Decision(timestamp=ts, target=None, distances={}, method=self.method)
+            return Decision(timestamp=ts, target=None, distances={}, method=method)
         if frame is None and detections is None and self._hyps is not None:
             hyps = self._hyps  # nothing changed since the last call: the per-sample hot path
         else:
@@ -254,12 +292,12 @@ class GazeEMD:
             self._hyps = hyps
         dist = self._distances(hyps)
         i = int(np.argmin(dist))
-        target = self._ids[i] if dist[i] <= self.threshold else None
+        target = self._ids[i] if dist[i] <= self.config.threshold else None
         return Decision(
             timestamp=ts,
             target=target,
             distances=dict(zip(self._ids, dist.tolist())),
-            method=self.method,
+            method=method,
             label=self._detections[i].label if target is not None else None,
         )
 
@@ -290,7 +328,7 @@ class GazeEMD:
         valid = [i for i, h in enumerate(hyps) if h is not None]
         if g.shape[0] == 0 or not valid:
             return out
-        if self.signature == "radial":
+        if self.config.signature == "radial":
             vals = self._radial(g, [hyps[i] for i in valid])  # type: ignore[misc]
         else:
             vals = self._planar(g, [hyps[i] for i in valid])  # type: ignore[misc]
@@ -321,11 +359,12 @@ class GazeEMD:
         dx = g[None, :, 0] - centres[:, 0:1]
         dy = g[None, :, 1] - centres[:, 1:2]
         d = np.sqrt(dx * dx + dy * dy) / scales[:, None]
-        g_idx = np.floor(d / self.bin_width)
-        if self.measure == "emd":
+        bw, measure = self.config.bin_width, self.config.measure
+        g_idx = np.floor(d / bw)
+        if measure == "emd":
             # Samples sharing a bin sit at the same bin centre: the EMD between these weighted
             # points equals the EMD between the merged signatures.
-            g_pos = (g_idx + 0.5) * self.bin_width
+            g_pos = (g_idx + 0.5) * bw
             w_g = self._w_g.get(g_pos.shape)
             if w_g is None:
                 w_g = self._w_g[g_pos.shape] = np.full(g_pos.shape, 1.0 / g_pos.shape[1])
@@ -334,7 +373,7 @@ class GazeEMD:
             return np.asarray(self._emd_rows()(h_pos, self._w_h, g_pos, w_g), dtype=np.float64)
         # KL / Bhattacharyya: dense histograms over the shared bins 0 … max index.
         n_bins = int(max(h_idx.max(), g_idx.max())) + 1
-        fn = kernel("kl_divergence" if self.measure == "kl" else "bhattacharyya")
+        fn = kernel("kl_divergence" if measure == "kl" else "bhattacharyya")
         out = np.empty(len(hyps))
         for i in range(len(hyps)):
             hs = np.bincount(h_idx[i].astype(np.int64), minlength=n_bins).astype(np.float64)
