@@ -107,9 +107,9 @@ class LiveStatus:
             src += f" {self.source.current_gap:.1f}s"
         if self.source.gaps:
             src += f" (outages {len(self.source.gaps)}, last {self.source.gaps[-1]:.1f}s)"
-        epochs = getattr(self.source, "epochs", None)
-        if epochs:  # the tracker's clock restarted: timestamps are re-based from then on
-            src += f" (clock epoch {epochs[-1].index}: re-based by {epochs[-1].shift:+.3f}s)"
+        if self.source.epochs:  # the tracker's clock restarted: timestamps are re-based from then on
+            ep = self.source.epochs[-1]
+            src += f" (clock epoch {ep.index}: re-based by {ep.shift:+.3f}s)"
         line = (f"{src} | gaze {self.gaze_hz:5.1f} Hz | frames {self.frame_hz:4.1f} | det {self.detect_hz:4.1f} Hz | "
                 f"latency p50 {self.latency_p50_ms:.2f} p99 {self.latency_p99_ms:.2f} ms | "
                 f"objects {self.objects} | target {self.target} | selections {self.selections} | "
@@ -348,7 +348,7 @@ class LiveLoop:
             return
         from gazeintent.recording import SourceEvent
 
-        epochs = getattr(status, "epochs", [])
+        epochs = status.epochs
         n_gaps, n_epochs = self._events_seen
         for gap in status.gaps[n_gaps:]:
             self.recorder.write(SourceEvent(self.pipeline.decision.timestamp if self.pipeline is not None
@@ -400,7 +400,6 @@ class LiveLoop:
         else:
             target = f"{d.label or ''}#{d.target}"
         errors = self.errors.snapshot()
-        self._record_source_events(self.source.status)
         if self.video is not None and getattr(self.video, "dropped", 0):
             errors["video frames dropped"] = self.video.dropped
         if self.recorder is not None and self.recorder.dropped:
@@ -429,8 +428,10 @@ class LiveLoop:
                     break
                 if item is not None:
                     self.step(item, time.perf_counter())
-                if on_status is not None and now >= next_status:
-                    on_status(self.status())
+                if now >= next_status:
+                    self._record_source_events(self.source.status)
+                    if on_status is not None:
+                        on_status(self.status())
                     next_status = now + status_interval
         except KeyboardInterrupt:
             log.info("interrupted; shutting down")
@@ -604,16 +605,22 @@ def make_pipeline(detector: DetectFn | None, measure: str = "emd", gesture: str 
     the world ``camera``'s intrinsics; ``"emd"``: GazeEMD with ``measure``'s tuned defaults; else
     :func:`gazeintent.classifiers.make_classifier`), the eye gesture from ``gesture`` evidence,
     errors counted rather than raised (a live loop goes on)."""
-    from gazeintent.classifiers import make_classifier
-    from gazeintent.decision import default_classifier
     from gazeintent.gesture import GestureConfig, GestureConfirmer
-    from gazeintent.intent import GazeEMD
 
     confirmer = GestureConfirmer(GestureConfig(source=gesture, event_padding=event_padding,  # type: ignore[arg-type]
                                                on_backwards="skip"))
-    clf = (default_classifier(camera) if method == "default" else
-           GazeEMD(measure=measure) if method == "emd" else make_classifier(method, camera))  # type: ignore[arg-type]
-    return Pipeline(clf, confirmer, detector=detector, track=track, errors="count")
+    return Pipeline(run_classifier(method, measure, camera), confirmer, detector=detector, track=track,
+                    errors="count")
+
+
+def run_classifier(method: str = "default", measure: str = "emd", camera: Any = None) -> Any:
+    """The classifier of ``run --method`` (``--measure`` chooses GazeEMD's distance when the
+    method is ``emd``; the registry has the KL and Bhattacharyya variants under those names)."""
+    from gazeintent.classifiers import make_classifier
+    from gazeintent.decision import default_classifier
+
+    name = measure if method == "emd" else method
+    return default_classifier(camera) if name == "default" else make_classifier(name, camera)
 
 
 def _default_gesture(source: GazeSource) -> str:
@@ -695,7 +702,7 @@ def main(args: argparse.Namespace) -> int:
             # methods then take a nominal pinhole of the first frame's size (decision.nominal_camera).
             cam = {"sim": simulate.camera(), "neon": cams.NEON_SCENE_1600x1200,
                    "recording": getattr(source, "camera", None)}.get(kind)
-            _check_classifier(lambda: make_pipeline(None, args.measure, method=args.method, camera=cam).classifier)
+            _check_classifier(lambda: run_classifier(args.method, args.measure, cam))
             gesture_source = args.gesture or _default_gesture(source)
             padding = PUPIL_BLINK_EVENT_PADDING if gesture_source == "blinks" and kind in ("pupil", "sim") else 0.0
             # The sim's scene boxes carry their object ids already; a real detector's boxes are tracked.

@@ -210,9 +210,7 @@ class Pipeline:
         another thread feeds gaze. Raises what the detector raises."""
         with self._track_lock:
             self.counters.frames += 1
-            run_detector = detections is None and self.detector is not None and (
-                (self.counters.frames - 1) % self.detect_every == 0)
-            if detections is None and self.detector is not None and run_detector:
+            if detections is None and self.detector is not None and (self.counters.frames - 1) % self.detect_every == 0:
                 detections = list(self.detector(frame.image))
                 self.counters.detector_runs += 1
             if detections is None:

@@ -24,6 +24,7 @@ __all__ = [
     "letterbox",
     "nms_class_aware",
     "box_iou_matrix",
+    "box_overlaps",
 ]
 
 
@@ -123,8 +124,9 @@ def letterbox(bgr: np.ndarray, width: int, height: int, fill: float = 0.5) -> tu
     return blob, Letterbox(new_w / w, new_h / h, px, py, w, h)
 
 
-def box_iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pairwise IoU of (N,4) and (M,4) x0,y0,x1,y1 boxes → (N,M); empty boxes give 0."""
+def box_overlaps(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairwise intersection areas (N,M) of (N,4) and (M,4) x0,y0,x1,y1 boxes, and the boxes'
+    own areas (N,) and (M,); empty boxes have area 0."""
     a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
     b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
     ix0 = np.maximum(a[:, None, 0], b[None, :, 0])
@@ -134,6 +136,12 @@ def box_iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     inter = np.clip(ix1 - ix0, 0, None) * np.clip(iy1 - iy0, 0, None)
     area_a = np.clip(a[:, 2] - a[:, 0], 0, None) * np.clip(a[:, 3] - a[:, 1], 0, None)
     area_b = np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
+    return inter, area_a, area_b
+
+
+def box_iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pairwise IoU of (N,4) and (M,4) x0,y0,x1,y1 boxes → (N,M); empty boxes give 0."""
+    inter, area_a, area_b = box_overlaps(a, b)
     union = area_a[:, None] + area_b[None, :] - inter
     with np.errstate(invalid="ignore", divide="ignore"):
         iou = np.where(union > 0, inter / union, 0.0)

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from gazeintent.detection.base import box_overlaps
 from gazeintent.types import Detection
 
 __all__ = ["ObjectTracker", "Track", "TrackerConfig", "merge_duplicates"]
@@ -167,13 +168,7 @@ def _state(d: Detection) -> np.ndarray:
 
 def _similarity(tracks: np.ndarray, boxes: np.ndarray, nested_weight: float) -> np.ndarray:
     """max(IoU, nested_weight × intersection / smaller area) for (T, 4) × (D, 4) boxes (x0,y0,x1,y1)."""
-    x0 = np.maximum(tracks[:, None, 0], boxes[None, :, 0])
-    y0 = np.maximum(tracks[:, None, 1], boxes[None, :, 1])
-    x1 = np.minimum(tracks[:, None, 2], boxes[None, :, 2])
-    y1 = np.minimum(tracks[:, None, 3], boxes[None, :, 3])
-    inter = np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)
-    at = np.clip(tracks[:, 2] - tracks[:, 0], 0, None) * np.clip(tracks[:, 3] - tracks[:, 1], 0, None)
-    ab = np.clip(boxes[:, 2] - boxes[:, 0], 0, None) * np.clip(boxes[:, 3] - boxes[:, 1], 0, None)
+    inter, at, ab = box_overlaps(tracks, boxes)
     union = at[:, None] + ab[None, :] - inter
     smaller = np.minimum(at[:, None], ab[None, :])
     with np.errstate(divide="ignore", invalid="ignore"):
