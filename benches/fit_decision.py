@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 from gazeintent import realdata
 from gazeintent.classifiers import make_classifier
+from gazeintent.detection.base import box_iou_matrix
 from gazeintent.decision import (
     DEFAULT_EVIDENCE,
     DEFAULT_PARAMS,
@@ -88,14 +89,6 @@ class Run:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
-def _iou(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    u = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / u if u > 0 else 0.0
-
-
 def _names(objects: tuple[Detection, ...], hand: dict[str, Detection], source: str) -> dict[int, str]:
     out: dict[int, str] = {}
     for d in objects:
@@ -103,8 +96,12 @@ def _names(objects: tuple[Detection, ...], hand: dict[str, Detection], source: s
         if source == "hand":
             out[d.track_id] = next(n for n, h in hand.items() if h.track_id == d.track_id)
             continue
-        best = max(((_iou((d.x0, d.y0, d.x1, d.y1), (h.x0, h.y0, h.x1, h.y1)), n) for n, h in hand.items()), default=(0.0, ""))
-        out[d.track_id] = best[1] if best[0] >= 0.3 else d.label
+        if not hand:
+            out[d.track_id] = d.label
+            continue
+        iou = box_iou_matrix(np.array([[d.x0, d.y0, d.x1, d.y1]]), np.array([[h.x0, h.y0, h.x1, h.y1] for h in hand.values()]))[0]
+        j = int(np.argmax(iou))
+        out[d.track_id] = list(hand)[j] if iou[j] >= 0.3 else d.label
     return out
 
 

@@ -17,6 +17,8 @@ The named defaults are the vendors' *nominal* intrinsics; a calibrated camera is
   its own: ``NeonRecording(folder).camera`` or
   :func:`gazeintent.sources.neon.read_neon_calibration`. The constant is for code and tests that
   need *a* Neon-like camera without a recording at hand.
+* :data:`PI_WORLD_1088x1080` — Pupil Player's built-in default for the Pupil Invisible world camera
+  (PI world v1) at 1088×1080; Invisible exports carry no intrinsics of their own.
 * :data:`LUND2013_SCREEN` — the screen set-up of the Lund 2013 data (1024×768 px on a 0.38×0.30 m
   screen at 0.67 m): a screen seen from the eye is exactly a pinhole camera with
   ``fx = distance·width_px/width_m`` and the principal point at the screen centre.
@@ -33,6 +35,7 @@ __all__ = [
     "CameraIntrinsics",
     "PUPIL_CORE_WORLD_1280x720",
     "NEON_SCENE_1600x1200",
+    "PI_WORLD_1088x1080",
     "LUND2013_SCREEN",
 ]
 
@@ -283,6 +286,27 @@ NEON_SCENE_1600x1200 = CameraIntrinsics(
     height=1200,
     dist=(-0.131145, 0.108919, -0.000152355, -0.000252984, -2.80165e-05, 0.171518, 0.0501765, 0.025575),
     name="Pupil Labs Neon scene camera 1600x1200 (module 404641's factory calibration, rounded)",
+)
+
+# Pupil Player's default for "PI world v1" at (1088, 1080), cam_type "radial".
+PI_WORLD_1088x1080 = CameraIntrinsics(
+    fx=766.2927454396544,
+    fy=766.3976103393867,
+    cx=543.6272327745995,
+    cy=566.0580149497666,
+    width=1088,
+    height=1080,
+    dist=(
+        -0.12390715699556255,
+        0.09983010007937897,
+        0.0013846287331131738,
+        -0.00036539454816030264,
+        0.020072404577046853,
+        0.2052173022520547,
+        0.009921380887245364,
+        0.06631870205961587,
+    ),
+    name="Pupil Invisible world camera 1088x1080, Pupil Player default intrinsics (PI world v1)",
 )
 
 # Lund 2013 (Andersson et al. 2017): SMI Hi-Speed 1250, 1024x768 px, 0.38x0.30 m, 0.67 m away.

@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gazeintent.camera import CameraIntrinsics
+from gazeintent.camera import PI_WORLD_1088x1080, CameraIntrinsics
 from gazeintent.data_paths import shared_data_dir
 from gazeintent.sources.neon import read_neon_calibration  # one parser, shared with NeonRecording
 from gazeintent.types import Detection, GazeSample
@@ -98,27 +98,6 @@ REPO_TESTS_DATA = Path(__file__).resolve().parents[2] / "tests" / "data"
 
 _NEON_VIDEO = "raw/Neon Scene Camera v1 ps1.mp4"
 _PI_FIRST_WORLD_INDEX = 1910  # world.mp4 frame 0 is frame 1910 of the original recording (README)
-
-# Pupil Player's default for "PI world v1" at (1088, 1080), cam_type "radial".
-PI_WORLD_1088x1080 = CameraIntrinsics(
-    fx=766.2927454396544,
-    fy=766.3976103393867,
-    cx=543.6272327745995,
-    cy=566.0580149497666,
-    width=1088,
-    height=1080,
-    dist=(
-        -0.12390715699556255,
-        0.09983010007937897,
-        0.0013846287331131738,
-        -0.00036539454816030264,
-        0.020072404577046853,
-        0.2052173022520547,
-        0.009921380887245364,
-        0.06631870205961587,
-    ),
-    name="Pupil Invisible world camera 1088x1080, Pupil Player default intrinsics (PI world v1)",
-)
 
 # The Pupil Player export burns into every PI frame, at the gaze of that frame: a semi-transparent
 # green disc (radius ≈ 19 px) and, during a fixation, a yellow ring (radii ≈ 23–27 px) centred on
