@@ -68,6 +68,7 @@ _REGISTRY: dict[str, Callable[[CameraIntrinsics | None, int], Classifier]] = {
     "fixation": _fixation,
     "hitscan": _hitscan(5),
     "inbox": _hitscan(1),
+    "model": lambda camera, seed: DecisionModel(camera, seed=seed),
 }
 
 METHODS: tuple[str, ...] = tuple(_REGISTRY)
@@ -90,5 +91,3 @@ def make_classifier(name: str, camera: CameraIntrinsics | None = None, seed: int
         raise ValueError(f"unknown method {name!r}; choose one of {', '.join(_REGISTRY)}") from None
     return make(camera, seed)
 
-
-register("model", lambda camera, seed: DecisionModel(camera, seed=seed))
