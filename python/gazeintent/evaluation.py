@@ -73,11 +73,6 @@ log = logging.getLogger(__name__)
 # the best pixel row of the tuning table — to measure whether normalising helps.
 METHODS = ("emd", "emd_px", "kl", "bhattacharyya", "fixation", "fixation_online", "hitscan")
 EMD_PX = {"l": 2000, "k": 40, "bin_width": 7.93, "threshold": 37.1}
-# The KL and Bhattacharyya variants use their own tuned bin width and threshold
-# (gazeintent.intent.MEASURE_DEFAULTS), with the same l and k as EMD: the same hypothetic
-# points and gaze window.
-
-
 TUNING_GRID: dict[str, list[Any]] = {"l": [500, 2000, 8000], "k": [40, 80], "bin_width": [0.025, 0.05, 0.1], "normalize": [True]}
 TUNING_GRID_2D: dict[str, list[Any]] = {"l": [8000], "k": [40, 80], "bin_width": [0.05, 0.1, 0.2], "normalize": [True]}
 TUNING_GRID_PIXELS: dict[str, list[Any]] = {"l": [2000], "k": [40, 80], "bin_width": [0.025, 0.05, 0.1], "normalize": [False]}
@@ -116,15 +111,6 @@ class RunResult:
     selections: list[Selection]
 
 
-def _emd_family(l: int, k: int, seed: int, params: dict[str, tuple[float, float]], normalize: bool = True) -> dict[str, GazeEMD]:
-    """GazeEMD classifiers sharing one hypothesis cache; ``params``: measure → (bin width, threshold)."""
-    cache = HypothesisCache(l, k, seed=seed)
-    return {
-        m: GazeEMD(l=l, k=k, bin_width=bw, threshold=th, measure=m, seed=seed, normalize=normalize, cache=cache)  # type: ignore[arg-type]
-        for m, (bw, th) in params.items()
-    }
-
-
 def offline_fixations(rec: Recording) -> list[Any]:
     """Pupil Player-style offline fixations of a recording (NaN samples count as lost)."""
     from gazeintent.baselines import detect_fixations
@@ -139,10 +125,11 @@ def default_classifiers(seed: int, rec: Recording | None = None, methods: Sequen
     from gazeintent.baselines import FixationClassifier, HitScanClassifier
     from gazeintent.baselines.classifiers import OfflineFixationClassifier
 
-    params = {m: MEASURE_DEFAULTS[(m, "radial")] for m in ("emd", "kl", "bhattacharyya")}
-    out: dict[str, Classifier] = dict(
-        _emd_family(DEFAULTS.l, DEFAULTS.k, seed, {m: params[m] for m in params if m in methods})
-    )
+    # EMD, KL and Bhattacharyya each with its own tuned bin width and threshold, sharing one
+    # hypothesis cache (the same hypothetic points and window; saliency is the expensive part).
+    cache = HypothesisCache(DEFAULTS.l, DEFAULTS.k, seed=seed)
+    out: dict[str, Classifier] = {m: GazeEMD(measure=m, seed=seed, cache=cache)  # type: ignore[arg-type]
+                                  for m in ("emd", "kl", "bhattacharyya") if m in methods}
     if "emd_px" in methods:
         emd = out.get("emd")
         shared = emd.cache if isinstance(emd, GazeEMD) and (emd.l, emd.k) == (EMD_PX["l"], EMD_PX["k"]) else None
