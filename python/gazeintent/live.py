@@ -34,14 +34,14 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gazeintent.pipeline import Pipeline, TrackedFrame
+from gazeintent.pipeline import DetectFn, Pipeline, TrackedFrame
 from gazeintent.cli_args import (
     frame_dim,
     int_range,
@@ -59,7 +59,6 @@ __all__ = ["LiveLoop", "make_pipeline", "LiveStatus", "DetectionWorker", "AsyncR
 
 log = logging.getLogger(__name__)
 
-DetectFn = Callable[[np.ndarray], Sequence[Detection]]
 
 
 class RateMeter:

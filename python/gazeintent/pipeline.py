@@ -41,6 +41,7 @@ __all__ = [
     "Step",
     "Pipeline",
     "PipelineItem",
+    "DetectFn",
 ]
 
 
