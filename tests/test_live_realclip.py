@@ -22,7 +22,6 @@ from gazeintent.types import GazeSample
 
 pytestmark = pytest.mark.timeout(300)
 
-REPO = Path(__file__).resolve().parents[1]
 CLOSURE_S = 0.55
 LOOPS = 3
 
@@ -60,16 +59,14 @@ def _looped_timeline(clip: Any) -> tuple[list[Any], dict[str, tuple[float, float
     return events, windows, span
 
 
-def _config_with_phone() -> Any:
-    """The shipped example pick config (dry run) with a profile for "cell phone" (the cup's)."""
+def _dry_run_config() -> Any:
+    """``gazeintent picks-example --dry-run``: profiles for the COCO labels ("cell phone" too)."""
     import tomllib
 
     from gazeintent.robot.config import parse_pick_config
+    from gazeintent.robot.picks_example import example_toml
 
-    data = tomllib.loads((REPO / "python" / "gazeintent" / "robot" / "picks_example.toml").read_text())
-    data["objects"]["cell phone"] = dict(data["objects"]["cup"])
-    data["dry_run"] = True
-    return parse_pick_config(data, source="picks_example.toml + cell phone")
+    return parse_pick_config(tomllib.loads(example_toml(dry_run=True)), source="picks-example --dry-run")
 
 
 def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_the_trees(shared_data: Path, tmp_path: Path) -> None:
@@ -96,7 +93,7 @@ def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_t
     events, windows, span = _looped_timeline(clip)
     standin = PupilCaptureStandIn(events, port=0, wait_for_subscriber=True).start()
     link = make_link("none")
-    executor = PickExecutor(_config_with_phone(), link)
+    executor = PickExecutor(_dry_run_config(), link)
     pipeline = make_pipeline(detector)
     bag = tmp_path / "session"
     loop = LiveLoop(PupilCapture(port=standin.remote_port), pipeline, executor, link, BagWriter(bag))

@@ -186,22 +186,18 @@ def run_demo(out: Path, quick: bool = False, seed: int = 0, use_detector: bool =
 
 
 def _robot(labels: list[str]) -> tuple[Any, Any, str]:
+    """The demo's pick executor: ``gazeintent picks-example``'s config (a profile for every label
+    of the scene; ``labels`` without one are refused by the executor, which says so) in dry run
+    over the ``none`` link, so every pick is checked and logged, never sent."""
     try:
-        from gazeintent.robot.executor import PickExecutor
-        from gazeintent.robot.link import make_link
-
         import tomllib
 
         from gazeintent.robot.config import parse_pick_config
+        from gazeintent.robot.executor import PickExecutor
+        from gazeintent.robot.link import make_link
+        from gazeintent.robot.picks_example import example_toml
 
-        example = Path(__file__).parent / "robot" / "picks_example.toml"
-        data = tomllib.loads(example.read_text())
-        # The example config knows cup and bottle; in the demo every scene label reuses the
-        # cup's trajectory (dry run: it is checked and logged, never sent).
-        for label in labels:
-            data.setdefault("objects", {}).setdefault(label, {**data["objects"]["cup"], "label": label} if "label" in data["objects"]["cup"] else data["objects"]["cup"])
-        data["dry_run"] = True
-        cfg = parse_pick_config(data, source=f"{example.name} + demo labels")
+        cfg = parse_pick_config(tomllib.loads(example_toml(dry_run=True)), source="gazeintent picks-example --dry-run")
         link = make_link("none")
         return link, PickExecutor(cfg, link), f"PickExecutor over make_link('none'), dry_run={cfg.dry_run} (nothing sent)"
     except Exception as exc:
