@@ -25,8 +25,8 @@ import onnxruntime
 import skimage.data
 from tqdm import tqdm
 
-from gazeintent.detection import YoloOnnx, letterbox
-from gazeintent.detection.models import ensure_default_model
+from gazeintent.adapters.detection import YoloOnnx, letterbox
+from gazeintent.adapters.detection.models import ensure_default_model
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -47,7 +47,7 @@ def _interleaved_ms(fns: dict[str, Callable[[], object]], repeats: int, warmup: 
 
 def _images() -> dict[str, np.ndarray]:
     imgs = {"coffee 600×400": np.ascontiguousarray(skimage.data.coffee()[:, :, ::-1])}
-    data = Path(os.environ.get("GAZEINTENT_SHARED_DATA", REPO.parent / "shared" / "data"))
+    data = Path(os.environ.get("GAZEINTENT_DATA", REPO.parent / "shared" / "data"))
     video = data / "neon_scene_phone_clip" / "raw" / "Neon Scene Camera v1 ps1.mp4"
     if video.is_file():
         cap = cv2.VideoCapture(str(video))

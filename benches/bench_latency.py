@@ -1,7 +1,7 @@
 """Live latency: a gaze sample published by the Pupil Capture stand-in at 200 Hz → decision.
 
 Set-up (loopback ZMQ, the real protocol): the stand-in, in its own process like Capture, streams 200 Hz binocular
-gaze and 30 fps 1280×720 JPEG world frames; :class:`gazeintent.sources.PupilCapture` receives
+gaze and 30 fps 1280×720 JPEG world frames; :class:`gazeintent.adapters.sources.PupilCapture` receives
 them (its frame decoder runs beside the receiver); the consumer feeds every gaze sample to
 ``GazeEMD.update`` with 5 tracked objects. Detection is asynchronous in the live loop and not
 counted: the 5 boxes are fixed, so their hypothetic gaze is computed once (first frame) and
@@ -37,8 +37,8 @@ import msgpack
 import numpy as np
 import zmq
 
-from gazeintent.sources import PupilCapture
-from gazeintent.types import Detection, GazeSample
+from gazeintent.adapters.sources import PupilCapture
+from gazeintent.method.types import Detection, GazeSample
 
 W, H = 1280, 720
 
@@ -54,33 +54,13 @@ def _objects() -> list[Detection]:
 KERNELS = "rust"
 
 
-def _use_reference_kernels_if_missing() -> None:
-    """While the Rust kernels are not built into this install, measure with the reference
-    (cv2/POT/numpy) kernels of the test suite, and say so in every row."""
-    global KERNELS
-    import gazeintent
-
-    if hasattr(gazeintent, "emd_batch") and hasattr(gazeintent, "saliency_vsf"):
-        return
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-    try:
-        import _reference_kernels
-    except ImportError:
-        return
-    if _reference_kernels.install_if_missing():
-        KERNELS = "reference (Python: cv2/POT/numpy; Rust build pending)"
-
-
 def _make_emd() -> Any | None:
     """GazeEMD if the kernels it needs are available, else None."""
-    _use_reference_kernels_if_missing()
     try:
-        from gazeintent.intent import GazeEMD
+        from gazeintent.method.intent import GazeEMD
 
         emd = GazeEMD()
-        from gazeintent.sources.standin import card_image
+        from gazeintent.adapters.sources.standin import card_image
 
         emd.update(card_image(W, H, 0), _objects(), [])
         return emd
@@ -93,7 +73,7 @@ def _make_emd() -> Any | None:
 # CLOCK_MONOTONIC time just before handing it to ZMQ (shared by all processes on the machine).
 _STANDIN = """
 import json, math, sys, time
-from gazeintent.sources import PupilCaptureStandIn, synthetic_timeline
+from gazeintent.adapters.sources import PupilCaptureStandIn, synthetic_timeline
 duration, out = float(sys.argv[1]), sys.argv[2]
 sent = {}
 def stamp(topic, payload, t):

@@ -8,7 +8,7 @@ many calls, both measured in the same process, one after the other:
 * ``update, gaze only`` — boxes unchanged (``frame=None, detections=None``), one new gaze sample:
   the per-sample hot path.
 
-Then the decision model (:class:`gazeintent.decision.DecisionModel`, which holds a GazeEMD)
+Then the decision model (:class:`gazeintent.method.decision.DecisionModel`, which holds a GazeEMD)
 against GazeEMD alone, in the same run, on the same scene with the Pupil Core 720p intrinsics
 (lens distortion included): boxes changed with the saliency done in ``update`` (as above), boxes
 changed with the saliency already done by ``prepare`` (what the live loop's worker does, so the
@@ -33,9 +33,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import gazeintent  # noqa: E402
-from gazeintent.intent import GazeEMD  # noqa: E402
-from gazeintent.scene import table_scene  # noqa: E402
-from gazeintent.types import Detection, GazeSample  # noqa: E402
+from gazeintent.method.intent import GazeEMD  # noqa: E402
+from gazeintent.apps.scene import table_scene  # noqa: E402
+from gazeintent.method.types import Detection, GazeSample  # noqa: E402
 
 KERNELS = ("saliency_vsf", "sample_hypothetic_gaze", "signature", "emd", "emd_batch", "emd_1d_batch", "kl_divergence", "bhattacharyya")
 
@@ -59,21 +59,13 @@ def run(quick: bool = False) -> list[dict]:
     """Measure both pipelines; returns one row per case with µs and the ratio."""
     from peer_pipeline import PeerPipeline
 
-    missing = [k for k in KERNELS if not hasattr(gazeintent, k)]
-    if missing:
-        print(f"[pipeline] Rust kernels missing from gazeintent ({', '.join(missing)}): using tests/_reference_kernels "
-              "— the numbers below are NOT the Rust pipeline")
-        sys.path.insert(0, str(HERE.parent / "tests"))
-        import _reference_kernels
-
-        _reference_kernels.install_if_missing()
     img = table_scene().image
     n_changed = 30 if quick else 200
     n_gaze = 500 if quick else 5000
     rng = np.random.default_rng(0)
     pts = rng.uniform([60, 260], [1220, 460], size=(n_changed + n_gaze + 100, 2))
     rows = []
-    from gazeintent.intent import DEFAULTS
+    from gazeintent.method.intent import DEFAULTS
 
     l, k, bw, th = DEFAULTS.l, DEFAULTS.k, DEFAULTS.bin_width, DEFAULTS.threshold
     for name, make in (("gazeintent", lambda: GazeEMD()),
@@ -94,13 +86,12 @@ def run(quick: bool = False) -> list[dict]:
         rows.append({"impl": name, "update_boxes_changed_us": changed, "update_gaze_only_us": gaze_only})
     ours, peer = rows
     # Where the boxes-changed time goes: the two Rust kernels alone on the same 5 patches.
-    if not missing:
-        patches = [img[int(d.y0):int(d.y1), int(d.x0):int(d.x1)] for d in _boxes(0)]
-        sal = [gazeintent.saliency_vsf(p) for p in patches]
-        t_sal = _median_us(lambda i: [gazeintent.saliency_vsf(p) for p in patches], n_changed)
-        t_smp = _median_us(lambda i: [gazeintent.sample_hypothetic_gaze(s, l, k, i) for s in sal], n_changed)
-        print(f"  of which: saliency_vsf ×5 {t_sal:.0f} µs, sample_hypothetic_gaze(l={l}) ×5 {t_smp:.0f} µs")
-        ours["saliency_x5_us"], ours["sampling_x5_us"] = t_sal, t_smp
+    patches = [img[int(d.y0):int(d.y1), int(d.x0):int(d.x1)] for d in _boxes(0)]
+    sal = [gazeintent.saliency_vsf(p) for p in patches]
+    t_sal = _median_us(lambda i: [gazeintent.saliency_vsf(p) for p in patches], n_changed)
+    t_smp = _median_us(lambda i: [gazeintent.sample_hypothetic_gaze(s, l, k, i) for s in sal], n_changed)
+    print(f"  of which: saliency_vsf ×5 {t_sal:.0f} µs, sample_hypothetic_gaze(l={l}) ×5 {t_smp:.0f} µs")
+    ours["saliency_x5_us"], ours["sampling_x5_us"] = t_sal, t_smp
     out = [
         {"case": "update, 5 boxes changed (saliency included)", "gazeintent_us": ours["update_boxes_changed_us"],
          "peer_us": peer["update_boxes_changed_us"], "speedup": peer["update_boxes_changed_us"] / ours["update_boxes_changed_us"],
@@ -111,7 +102,7 @@ def run(quick: bool = False) -> list[dict]:
     ]
     out[0].update({k2: v for k2, v in ours.items() if k2.endswith("x5_us")})
     for r in out:
-        r["kernels"] = "reference (NOT Rust)" if missing else "rust"
+        r["kernels"] = "rust"
         print(f"{r['case']:<48} gazeintent {r['gazeintent_us']:9.1f} µs   peer {r['peer_us']:9.1f} µs   "
               f"speed-up ×{r['speedup']:.1f}   (target ≤ {r['target_us']:.0f} µs)")
     return out
@@ -120,9 +111,9 @@ def run(quick: bool = False) -> list[dict]:
 def run_model(quick: bool = False) -> list[dict]:
     """The decision model vs GazeEMD alone (see module docstring); µs medians and the model's
     extra cost. Targets: ≤ 50 µs per gaze sample, ≤ 2 ms per frame with 5 changed boxes."""
-    from gazeintent.camera import PUPIL_CORE_WORLD_1280x720
-    from gazeintent.decision import DecisionModel
-    from gazeintent.types import Frame
+    from gazeintent.method.camera import PUPIL_CORE_WORLD_1280x720
+    from gazeintent.method.decision import DecisionModel
+    from gazeintent.method.types import Frame
 
     img = table_scene().image
     n_changed = 30 if quick else 200

@@ -34,9 +34,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from gazeintent.detection.tracking import ObjectTracker, merge_duplicates
-from gazeintent.intent import GazeEMD
-from gazeintent.types import Detection, Frame, GazeSample
+from gazeintent.method.tracking import ObjectTracker, merge_duplicates
+from gazeintent.method.intent import GazeEMD
+from gazeintent.method.types import Detection, Frame, GazeSample
 
 SIZES = {"720p": (1280, 720), "1600x1200": (1600, 1200), "1080p": (1920, 1080)}
 COUNTS = (1, 5, 20, 50)
@@ -71,7 +71,7 @@ def _median_ms(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
 def measure(repeats: int) -> list[dict[str, float | int | str]]:
     """One row per (frame size, object count) with each stage's median ms."""
     try:
-        from gazeintent.detection.models import load_default_detector
+        from gazeintent.adapters.detection.models import load_default_detector
 
         detector = load_default_detector()
     except Exception as e:  # no model installed: the other stages are still measured

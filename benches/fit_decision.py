@@ -1,21 +1,21 @@
-"""Fit and measure the decision model (gazeintent.decision) on the real clips and the simulator.
+"""Fit and measure the decision model (gazeintent.method.decision) on the real clips and the simulator.
 
 Stage 1 (slow, cached in ``--cache``): every data set is run once through the pipeline
-(:class:`gazeintent.pipeline.Pipeline`) with, in lockstep on the same items, the decision model
-(recording its :class:`~gazeintent.decision.TraceStep` per sample), GazeEMD, HitScan and
+(:class:`gazeintent.method.pipeline.Pipeline`) with, in lockstep on the same items, the decision model
+(recording its :class:`~gazeintent.method.decision.TraceStep` per sample), GazeEMD, HitScan and
 in-box; the GazeEMDs share one hypothesis cache so saliency is computed once per box.
 
-* real clips (``gazeintent.realdata``): Neon phone clip and the Pupil Invisible monitor clip
+* real clips (``gazeintent.apps.realdata``): Neon phone clip and the Pupil Invisible monitor clip
   (its burned-in overlay masked, :meth:`RealClip.masked_frame`), with the hand boxes and with the
   default detector's boxes tracked by the pipeline's tracker (``load_default_detector``, its
   outputs cached per frame index), each under 17 calibration conditions: no offset, and 2.5° and
-  5° in 8 directions (:func:`gazeintent.realdata.offset_gaze`);
-* simulator (``gazeintent.evaluation``): Observing Objects recordings of the tuning participants
+  5° in 8 directions (:func:`gazeintent.apps.realdata.offset_gaze`);
+* simulator (``gazeintent.apps.evaluation``): Observing Objects recordings of the tuning participants
   (base seed 101, 2 participants × 4 objects) and the evaluation participants (base seed 0,
   ``EvalConfig()``: 9 × 4).
 
 Stage 2 (fast): the evidence (logistic regression) and the temporal parameters are fitted on
-one part of the data by replaying the recorded traces (:func:`gazeintent.decision.replay`) and
+one part of the data by replaying the recorded traces (:func:`gazeintent.method.decision.replay`) and
 scored on the other part:
 
 * fold A: fit on the Neon clip (all conditions, both box sources) + simulator tuning seeds;
@@ -26,8 +26,8 @@ scored on the other part:
 Real-clip scoring: a prediction names a tracked object; with hand boxes its name is the hand
 box's; with detector boxes it is the hand box of that frame with IoU ≥ 0.3, else the detector's
 class (e.g. a false "train" on the trees: wrong against the label "none"). Kappa, accuracy over
-labelled samples (:func:`gazeintent.realdata.cohen_kappa`), flips per second during steady looks
-(:func:`gazeintent.realdata.flips_per_second`).
+labelled samples (:func:`gazeintent.apps.realdata.cohen_kappa`), flips per second during steady looks
+(:func:`gazeintent.apps.realdata.flips_per_second`).
 
 Usage::
 
@@ -48,10 +48,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gazeintent import realdata
-from gazeintent.classifiers import make_classifier
-from gazeintent.detection.base import box_iou_matrix
-from gazeintent.decision import (
+from gazeintent.apps import realdata
+from gazeintent.method.classifiers import make_classifier
+from gazeintent.method.boxes import box_iou_matrix
+from gazeintent.method.decision import (
     DEFAULT_EVIDENCE,
     DEFAULT_PARAMS,
     DecisionModel,
@@ -62,10 +62,10 @@ from gazeintent.decision import (
     fit_evidence,
     replay,
 )
-from gazeintent.hypothesis import HypothesisCache
-from gazeintent.intent import GazeEMD
-from gazeintent.pipeline import Pipeline, TrackedFrame
-from gazeintent.types import Detection, Frame
+from gazeintent.method.hypothesis import HypothesisCache
+from gazeintent.method.intent import GazeEMD
+from gazeintent.method.pipeline import Pipeline, TrackedFrame
+from gazeintent.method.types import Detection, Frame
 
 BASELINES = ("emd", "hitscan", "inbox")
 DIRECTIONS = [(math.cos(a), math.sin(a)) for a in np.arange(8) * math.pi / 4]
@@ -109,7 +109,7 @@ def detector_outputs(clip: realdata.RealClip, cache: dict[str, Any]) -> list[lis
     """The default detector's boxes per frame index (masked frames), cached."""
     key = f"det:{clip.name}"
     if key not in cache:
-        from gazeintent.detection.models import load_default_detector
+        from gazeintent.adapters.detection.models import load_default_detector
 
         det = load_default_detector()
         cache[key] = [list(det(clip.masked_frame(f))) for f in range(clip.n_frames)]
@@ -172,13 +172,13 @@ def real_runs(clip_name: str, source: str, cache: dict[str, Any], conditions: li
 
 def sim_runs(base_seed: int, participants: int, quick: bool) -> list[Run]:
     """Observing Objects recordings of one seed set: truth "obj" on object 1, else "none"."""
-    from gazeintent.evaluation import (
+    from gazeintent.apps.evaluation import (
         EvalConfig,
         observing_recordings,
         participant_seed,
         run_recording,
     )
-    from gazeintent.simulate import camera
+    from gazeintent.apps.simulate import camera
 
     cfg = EvalConfig.quick(base_seed) if quick else EvalConfig(participants=participants, seed=base_seed)
     out = []
@@ -216,7 +216,7 @@ def oracle_pred(run: Run) -> list[str | None]:
 def score(run: Run, pred: list[str | None]) -> dict[str, float]:
     """Kappa, accuracy and flips/s of ``pred`` against the run's truth."""
     if run.kind == "sim":
-        from gazeintent.evaluation import kappa
+        from gazeintent.apps.evaluation import kappa
 
         keep = np.array([t is not None for t in run.truth])
         gt = np.array([t == "obj" for t in run.truth])[keep]
@@ -377,17 +377,17 @@ def ablation(train: list[Run], test: list[Run], params: DecisionParams) -> dict[
 
 
 def interaction(params: DecisionParams, ev: Evidence, participants: int = 9, base_seed: int = 0) -> dict[str, Any]:
-    """Table II (the paper's Interaction experiment, as ``gazeintent.evaluation``) for GazeEMD and
+    """Table II (the paper's Interaction experiment, as ``gazeintent.apps.evaluation``) for GazeEMD and
     the model with these parameters, on the same recordings, each with its own GestureConfirmer."""
-    from gazeintent.evaluation import (
+    from gazeintent.apps.evaluation import (
         EvalConfig,
         match_selections,
         participant_seed,
         run_recording,
     )
-    from gazeintent.gesture import GestureConfirmer
-    from gazeintent.scene import table_scene
-    from gazeintent.simulate import (
+    from gazeintent.method.gesture import GestureConfirmer
+    from gazeintent.apps.scene import table_scene
+    from gazeintent.apps.simulate import (
         camera,
         interaction_script,
         make_participant,
@@ -458,7 +458,7 @@ def main() -> int:
     folds = {"A (fit Neon + sim101; report PI + sim0)": (neon + runs["sim101"], pi + runs["sim0"]),
              "B (fit PI + sim101; report Neon + sim0)": (pi + runs["sim101"], neon + runs["sim0"])}
     if args.defaults:
-        print("\nthe shipped defaults (gazeintent.decision.DEFAULT_PARAMS / DEFAULT_EVIDENCE)", flush=True)
+        print("\nthe shipped defaults (gazeintent.method.decision.DEFAULT_PARAMS / DEFAULT_EVIDENCE)", flush=True)
         res = {"real_in_sample": report(neon + pi, DEFAULT_PARAMS, DEFAULT_EVIDENCE, "defaults: real clips (in-sample)"),
                "sim0": report(runs["sim0"], DEFAULT_PARAMS, DEFAULT_EVIDENCE, "defaults: simulator evaluation seeds"),
                "interaction": interaction(DEFAULT_PARAMS, DEFAULT_EVIDENCE, participants=2 if args.quick else 9)}

@@ -4,7 +4,7 @@
 Per object: ``cv2.saliency.StaticSaliencyFineGrained`` on the patch, numpy for the top-l /
 Gaussian-rank sampling, radial distances, ``np.histogram`` on shared edges, then ``cv2.EMD``
 (Rubner's transportation simplex, float32, L1 ground distance in 1-D) per object, 1-NN with null
-rejection. Same parameters and same window semantics as :class:`gazeintent.intent.GazeEMD`
+rejection. Same parameters and same window semantics as :class:`gazeintent.method.intent.GazeEMD`
 (normalised by the box diagonal). Needs opencv-contrib (cv2.saliency).
 """
 
@@ -16,7 +16,7 @@ from collections import deque
 import cv2
 import numpy as np
 
-from gazeintent.types import Detection, GazeSample
+from gazeintent.method.types import Detection, GazeSample
 
 
 class PeerPipeline:

@@ -34,14 +34,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from gazeintent.recording import BagReader, BagWriter, Detections
-from gazeintent.types import Decision, Detection, Frame, GazeSample
+from gazeintent.adapters.recording import BagReader, BagWriter, Detections
+from gazeintent.method.types import Decision, Detection, Frame, GazeSample
 
 
 def load_clip() -> tuple[list[np.ndarray], np.ndarray, np.ndarray, dict[int, tuple[float, float, float, float]]]:
     """Frames, frame times (s), gaze rows (t, x, y, worn) and the hand-drawn phone boxes
-    (gazeintent.realdata: tests/data/boxes_hand_neon_scene_phone_clip.csv)."""
-    from gazeintent.realdata import NEON_CLIP, load_clip as load_real_clip
+    (gazeintent.apps.realdata: tests/data/boxes_hand_neon_scene_phone_clip.csv)."""
+    from gazeintent.apps.realdata import NEON_CLIP, load_clip as load_real_clip
 
     try:
         clip = load_real_clip(NEON_CLIP)
@@ -191,8 +191,8 @@ def memory(seconds: float, video: str, every: float = 30.0, trace: bool = True, 
 def writer_memory(splits: int, video: str) -> None:
     """tracemalloc over the writer alone: what each extra split leaves behind (small frames, so it
     runs fast; 1 s splits of 200 Hz gaze and decisions and 30 fps 320×240 frames)."""
-    from gazeintent.sources.standin import card_image
-    from gazeintent.types import Selection
+    from gazeintent.adapters.sources.standin import card_image
+    from gazeintent.method.types import Selection
 
     imgs = [card_image(320, 240, i) for i in range(30)]
     tmp = Path(tempfile.mkdtemp(prefix="bagmem-"))

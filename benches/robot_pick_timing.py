@@ -16,15 +16,15 @@ import subprocess
 import sys
 import time
 
-from gazeintent.robot import PickExecutor, PickStatus, UR_JOINT_NAMES, make_link, parse_pick_config, use_loopback
-from gazeintent.types import Selection
+from gazeintent.adapters.robot import PickExecutor, PickStatus, UR_JOINT_NAMES, make_link, parse_pick_config, use_loopback
+from gazeintent.method.types import Selection
 
 HOME = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
 
 
 def start_sim(env: dict[str, str]) -> subprocess.Popen[str]:
     """robot-sim in a subprocess, returned once it is ready."""
-    p = subprocess.Popen([sys.executable, "-m", "gazeintent.cli", "robot-sim", "--rate", "100", "--duration", "120"],
+    p = subprocess.Popen([sys.executable, "-m", "gazeintent.apps.cli", "robot-sim", "--rate", "100", "--duration", "120"],
                          env=env, stdout=subprocess.PIPE, text=True)
     assert p.stdout is not None and "ready" in p.stdout.readline()
     return p

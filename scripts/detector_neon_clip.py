@@ -24,15 +24,15 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from gazeintent.detection import load_default_detector
-from gazeintent.detection.cli import draw_detections
+from gazeintent.adapters.detection import load_default_detector
+from gazeintent.apps.detect import draw_detections
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def clip_path() -> Path:
-    """The Neon scene video in the shared data folder (``$GAZEINTENT_SHARED_DATA`` overrides)."""
-    root = Path(os.environ.get("GAZEINTENT_SHARED_DATA", REPO.parent / "shared" / "data"))
+    """The Neon scene video in the shared data folder (``$GAZEINTENT_DATA`` overrides)."""
+    root = Path(os.environ.get("GAZEINTENT_DATA", REPO.parent / "shared" / "data"))
     return root / "neon_scene_phone_clip" / "raw" / "Neon Scene Camera v1 ps1.mp4"
 
 

@@ -11,8 +11,8 @@ import argparse
 import sys
 import threading
 
-from gazeintent.robot import messages as m
-from gazeintent.robot.dds_link import DdsNode
+from gazeintent.adapters.robot import messages as m
+from gazeintent.adapters.robot.dds_link import DdsNode
 
 
 def main() -> int:

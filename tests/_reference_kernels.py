@@ -1,10 +1,8 @@
 """Reference implementations of the gazeintent kernels, written with OpenCV, numpy, POT and scipy.
 
-Used three ways:
+Used two ways (tests and benchmarks only; the package never imports this module):
 
 * as the test oracle for the Rust kernels (``tests/test_intent.py``),
-* as a stand-in while the Rust kernels are not yet built into ``gazeintent`` (see
-  :func:`install_if_missing`; tests only — the package never imports this module),
 * as the "same pipeline written with cv2.saliency + cv2.EMD in Python" peer of the benchmark
   (``benches/peer_pipeline.py``).
 
@@ -33,7 +31,7 @@ KERNEL_NAMES = (
     "nearest",
 )
 
-__all__ = [*KERNEL_NAMES, "install_if_missing", "KERNEL_NAMES"]
+__all__ = [*KERNEL_NAMES, "KERNEL_NAMES"]
 
 
 _VSF = None
@@ -174,15 +172,3 @@ def nearest(
     i = int(np.argmin(d))
     return (i if d[i] <= threshold else None), d
 
-
-def install_if_missing() -> list[str]:
-    """Tests only: put these functions on the ``gazeintent`` module for every kernel it lacks
-    (while the Rust build is pending). Returns the names installed."""
-    import gazeintent
-
-    installed = []
-    for name in KERNEL_NAMES:
-        if not hasattr(gazeintent, name):
-            setattr(gazeintent, name, globals()[name])
-            installed.append(name)
-    return installed

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from gazeintent.data_paths import shared_data_dir
+from gazeintent.apps.data_paths import shared_data_dir
 
 
 @pytest.fixture(scope="session")
@@ -14,5 +14,5 @@ def shared_data() -> Path:
     """The real recordings in ``../shared/data``; skips the test when they are absent."""
     d = shared_data_dir()
     if d is None:
-        pytest.skip("real recordings not available: ../shared/data (or $GAZEINTENT_SHARED_DATA) is absent")
+        pytest.skip("real recordings not available: $GAZEINTENT_DATA is unset and ../shared/data beside the checkout is absent")
     return d

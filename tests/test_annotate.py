@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from gazeintent.annotate import COLORS, GESTURE_COLORS, VideoSink, annotate, build_overlay, gui_available
-from gazeintent.types import Decision, Detection, Frame, GazeSample, Selection
+from gazeintent.adapters.annotate import COLORS, GESTURE_COLORS, VideoSink, annotate, build_overlay, gui_available
+from gazeintent.method.types import Decision, Detection, Frame, GazeSample, Selection
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -130,7 +130,7 @@ def test_video_sink_pads_odd_sizes_and_reports_encoder_errors(tmp_path: Path) ->
 
 @pytest.mark.skipif(gui_available(), reason="this OpenCV build has a GUI; the headless fallback is not reached")
 def test_show_without_gui_says_so_once_and_goes_on(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    with caplog.at_level(logging.WARNING, logger="gazeintent.annotate"):
+    with caplog.at_level(logging.WARNING, logger="gazeintent.adapters.annotate"):
         sink = VideoSink(tmp_path / "s.mp4", show=True, blocking=True)
     assert sink.show_unavailable and not sink.show
     assert [r.message for r in caplog.records if "no GUI" in r.message] and len(caplog.records) == 1

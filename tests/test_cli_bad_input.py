@@ -1,6 +1,6 @@
 """Every ``gazeintent`` subcommand refuses bad input with one line naming the option, no traceback.
 
-The cases run ``python -m gazeintent.cli ...`` in a subprocess, as a user would. The command list
+The cases run ``python -m gazeintent ...`` in a subprocess, as a user would. The command list
 comes from ``cli.COMMANDS``: a new command without a bad-input case here fails
 ``test_every_command_has_bad_input_cases``. Argument validation happens before any work, so each
 case returns within a second or two; the timeout only bounds a regression (a command that
@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 import gazeintent
-from gazeintent.cli import COMMANDS
+from gazeintent.apps.cli import COMMANDS
 
 # /proc refuses new entries even for root, for whom every permission check passes.
 UNWRITABLE = "/proc/nope"
@@ -126,6 +126,17 @@ CASES: dict[str, list[Case]] = {
         c("--output", "{dir}", says="--output"),
         c("--nope", says="--nope"),
     ],
+    "ros-probe": [
+        c("--wait", "-1", says="--wait"),
+        c("--wait", "nan", says="--wait"),
+        c("--domain-id", "300", says="--domain-id"),
+    ],
+    "validate-fixations": [
+        c("--out", UNWRITABLE, says="--out"),
+        c("--out", "{file}", says="--out"),
+        c("--out", "{new}", "--data", "/nope", says="--data"),
+        c("--out", "{new}", "--lund-limit", "0", says="--lund-limit"),
+    ],
 }
 
 
@@ -139,8 +150,8 @@ def _env() -> dict[str, str]:
 
 
 def run_cli(args: list[str], timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
-    """``python -m gazeintent.cli ARGS`` in a subprocess (bounded by ``timeout``)."""
-    return subprocess.run([sys.executable, "-m", "gazeintent.cli", *args], capture_output=True, text=True,
+    """``python -m gazeintent ARGS`` in a subprocess (bounded by ``timeout``)."""
+    return subprocess.run([sys.executable, "-m", "gazeintent.apps.cli", *args], capture_output=True, text=True,
                           timeout=timeout, env=_env(), stdin=subprocess.DEVNULL)
 
 
@@ -212,7 +223,7 @@ def test_hints_keep_their_brackets() -> None:
 
 def test_suggested_input_size_is_accepted() -> None:
     """What one command suggests for --input-size, the other accepts (one rule: check_input_size)."""
-    from gazeintent.detection.models import check_input_size
+    from gazeintent.adapters.detection.models import check_input_size
 
     for ok in (32, 320, 416, 608, 2048):
         assert check_input_size(ok) == ok

@@ -1,4 +1,4 @@
-"""The decision model (gazeintent.decision): the filter's stickiness, objects appearing and
+"""The decision model (gazeintent.method.decision): the filter's stickiness, objects appearing and
 disappearing, the evidence calibration, the pipeline's Classifier surface, and one check on the
 real Neon clip (skipped without ../shared/data)."""
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from gazeintent.camera import CameraIntrinsics
-from gazeintent.decision import (
+from gazeintent.method.camera import CameraIntrinsics
+from gazeintent.method.decision import (
     CUE_NAMES,
     DEFAULT_PARAMS,
     DecisionModel,
@@ -24,8 +24,8 @@ from gazeintent.decision import (
     nominal_camera,
     replay,
 )
-from gazeintent.pipeline import Classifier, Pipeline, TrackedFrame
-from gazeintent.types import Detection, EyeEvent, EyeEventKind, Frame, GazeSample
+from gazeintent.method.pipeline import Classifier, Pipeline, TrackedFrame
+from gazeintent.method.types import Detection, EyeEvent, EyeEventKind, Frame, GazeSample
 
 CAM = CameraIntrinsics(fx=745.0, fy=745.0, cx=640.0, cy=360.0, width=1280, height=720, name="test pinhole")
 A = Detection(200.0, 260.0, 400.0, 460.0, "cup", track_id=1)
@@ -243,7 +243,7 @@ def test_no_camera_uses_a_nominal_pinhole_of_the_frame_size():
 
 def test_registered_as_model_and_default_classifier():
     from gazeintent import default_classifier
-    from gazeintent.classifiers import METHODS, make_classifier
+    from gazeintent.method.classifiers import METHODS, make_classifier
 
     assert "model" in METHODS
     assert isinstance(make_classifier("model", CAM), DecisionModel)
@@ -257,7 +257,7 @@ def test_real_neon_clip_hand_boxes(shared_data: Path):
     and ≤ 1 decision flip per second during steady looks. (The default evidence was fitted on
     data including this clip: this guards the implementation, it is not a held-out result —
     see docs/evaluation.md for those.)"""
-    from gazeintent import realdata as rd
+    from gazeintent.apps import realdata as rd
 
     if not (shared_data / rd.NEON_CLIP).is_dir():
         pytest.skip(f"{rd.NEON_CLIP} not in {shared_data}")

@@ -5,18 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 
-import pytest
 
-import gazeintent
-import _reference_kernels as ref
-from gazeintent.demo import add_arguments, main
+from gazeintent.apps.demo import add_arguments, main
 
-
-@pytest.fixture(autouse=True)
-def kernels(monkeypatch: pytest.MonkeyPatch) -> None:
-    for name in ref.KERNEL_NAMES:
-        if not hasattr(gazeintent, name):
-            monkeypatch.setattr(gazeintent, name, getattr(ref, name), raising=False)
 
 
 def _run(tmp_path, *extra: str) -> dict:

@@ -10,7 +10,7 @@ import onnx
 import onnxruntime as ort
 import pytest
 
-from gazeintent.detection.darknet import (
+from gazeintent.adapters.detection.darknet import (
     DarknetError,
     WeightsSizeError,
     build_onnx,
@@ -18,7 +18,7 @@ from gazeintent.detection.darknet import (
     expected_weight_count,
     parse_cfg,
 )
-from gazeintent.detection.yolo import YoloOnnx
+from gazeintent.adapters.detection.yolo import YoloOnnx
 
 REPO = Path(__file__).resolve().parents[1]
 CFG = REPO / "tests" / "data" / "darknet_cfg"
@@ -234,7 +234,7 @@ def test_bad_cfgs_are_refused_clearly(tmp_path: Path) -> None:
 
 
 def test_convert_darknet_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from gazeintent.cli import main
+    from gazeintent.apps.cli import main
 
     p = tmp_path / "c.cfg"
     p.write_text(NET.format(w=64, h=64, c=3) + _head(6))

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from gazeintent.detection import models
-from gazeintent.detection.models import ModelUnavailableError, default_model_path, ensure_default_model, model_dir
+from gazeintent.adapters.detection import models
+from gazeintent.adapters.detection.models import ModelUnavailableError, default_model_path, ensure_default_model, model_dir
 
 
 def test_model_dir_env_override(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
@@ -51,7 +51,7 @@ def test_corrupt_cached_model_is_rebuilt_from_cached_darknet_files(monkeypatch: 
     monkeypatch.setattr(models, "_fetch_darknet_files", lambda *a, **k: (_ for _ in ()).throw(AssertionError("no fetch")))
     out = ensure_default_model(416)
     assert out.stat().st_size > 30_000_000
-    from gazeintent.detection import YoloOnnx
+    from gazeintent.adapters.detection import YoloOnnx
 
     assert YoloOnnx(out).names[67] == "cell phone"
 

@@ -10,11 +10,11 @@ import cv2
 import numpy as np
 import pytest
 
-from gazeintent.detection import box_iou_matrix, load_default_detector
-from gazeintent.detection.models import default_model_path
+from gazeintent.adapters.detection import box_iou_matrix, load_default_detector
+from gazeintent.adapters.detection.models import default_model_path
 
 REPO = Path(__file__).resolve().parents[1]
-DATA = Path(os.environ.get("GAZEINTENT_SHARED_DATA", REPO.parent / "shared" / "data"))
+DATA = Path(os.environ.get("GAZEINTENT_DATA", REPO.parent / "shared" / "data"))
 VIDEO = DATA / "neon_scene_phone_clip" / "raw" / "Neon Scene Camera v1 ps1.mp4"
 CSV = REPO / "tests" / "data" / "neon_phone_boxes.csv"
 

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazeintent.detection import base
-from gazeintent.detection.darknet import convert_darknet
-from gazeintent.detection.models import ModelUnavailableError, ensure_default_model
-from gazeintent.detection.yolo import YoloOnnx
+from gazeintent.adapters.detection import base
+from gazeintent.adapters.detection.darknet import convert_darknet
+from gazeintent.adapters.detection.models import ModelUnavailableError, ensure_default_model
+from gazeintent.adapters.detection.yolo import YoloOnnx
 
 REPO = Path(__file__).resolve().parents[1]
 REF = REPO / "tests" / "data" / "darknet_reference"

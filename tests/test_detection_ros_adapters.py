@@ -7,15 +7,15 @@ import logging
 import numpy as np
 import pytest
 
-from gazeintent.detection import (
+from gazeintent.adapters.detection import (
     detections_to_detection2d_array,
     from_darknet_bounding_boxes,
     from_detection2d_array,
     from_detector_message,
     from_yolo_detection_array,
 )
-from gazeintent.detection.msg_defs import MSG_DEFS, detector_typestore
-from gazeintent.types import Detection
+from gazeintent.adapters.ros_messages import MSG_DEFS, detector_typestore
+from gazeintent.method.types import Detection
 
 
 @pytest.fixture(scope="module")

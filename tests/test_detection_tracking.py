@@ -9,8 +9,8 @@ import math
 import cv2
 import pytest
 
-from gazeintent.detection import ObjectTracker, TrackerConfig, merge_duplicates
-from gazeintent.types import Detection
+from gazeintent.method.tracking import ObjectTracker, TrackerConfig, merge_duplicates
+from gazeintent.method.types import Detection
 
 PERIOD = 1 / 30
 
@@ -129,7 +129,7 @@ def test_merge_duplicates_takes_the_union_of_nested_boxes_of_one_class() -> None
 def test_real_detector_boxes_on_the_neon_clip_give_one_phone_id(shared_data) -> None:
     """The real YOLOv3-tiny output on the whole Neon clip, three times in a row (as a looped
     stream): the phone keeps one id, labelled "cell phone" throughout."""
-    from gazeintent.detection.models import ModelUnavailableError, load_default_detector
+    from gazeintent.adapters.detection.models import ModelUnavailableError, load_default_detector
 
     try:
         detector = load_default_detector()

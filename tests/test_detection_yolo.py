@@ -11,7 +11,7 @@ import pytest
 import skimage.data
 from onnx import TensorProto, helper, numpy_helper
 
-from gazeintent.detection import (
+from gazeintent.adapters.detection import (
     COCO_NAMES,
     ModelKindError,
     ModelUnavailableError,
@@ -21,8 +21,8 @@ from gazeintent.detection import (
     load_default_detector,
     nms_class_aware,
 )
-from gazeintent.detection.models import ensure_default_model
-from gazeintent.detection.yolo import infer_kind
+from gazeintent.adapters.detection.models import ensure_default_model
+from gazeintent.adapters.detection.yolo import infer_kind
 
 
 def _default(size: int = 320) -> Path:

@@ -9,18 +9,10 @@ import math
 import numpy as np
 import pytest
 
-import gazeintent
-import _reference_kernels as ref
-from gazeintent.events import EventCounts, classify_events, table_i
-from gazeintent.evaluation import add_arguments, kappa, main, match_selections
-from gazeintent.types import Selection
+from gazeintent.apps.events import classify_events, table_i
+from gazeintent.apps.evaluation import add_arguments, kappa, main, match_selections
+from gazeintent.method.types import Selection
 
-
-@pytest.fixture(autouse=True)
-def kernels(monkeypatch: pytest.MonkeyPatch) -> None:
-    for name in ref.KERNEL_NAMES:
-        if not hasattr(gazeintent, name):
-            monkeypatch.setattr(gazeintent, name, getattr(ref, name), raising=False)
 
 
 def test_event_categories_follow_the_priority():

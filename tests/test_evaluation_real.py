@@ -1,4 +1,4 @@
-"""The real-data evaluation (gazeintent.evaluation_real): structure, the object mapping, the
+"""The real-data evaluation (gazeintent.apps.evaluation_real): structure, the object mapping, the
 detector path and the CLI wiring. Tests that need ../shared/data skip without it."""
 
 from __future__ import annotations
@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazeintent import classifiers, evaluation_real as er, realdata
-from gazeintent.realdata import NOTHING
-from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample
+from gazeintent.apps import evaluation_real as er, realdata
+from gazeintent.method import classifiers
+from gazeintent.apps.realdata import NOTHING
+from gazeintent.method.types import Decision, Detection, EyeEvent, Frame, GazeSample
 
 
 class FirstObject:
@@ -108,7 +109,7 @@ def test_summarise_worst_and_mean() -> None:
 def test_quick_real_run_through_the_cli(shared_data: Path, tmp_path: Path, registered: str) -> None:
     """``gazeintent eval --real-only --quick``: hand boxes, three offsets, every method
     (including one registered after import); the in-box rule follows the labels by construction."""
-    from gazeintent.evaluation import add_arguments, main
+    from gazeintent.apps.evaluation import add_arguments, main
 
     for name in realdata.CLIPS:
         _clip(shared_data, name)

@@ -7,20 +7,20 @@ import math
 import numpy as np
 import pytest
 
-from gazeintent.baselines import (
+from gazeintent.method.baselines import (
     FixationClassifier,
     FixationParams,
     OnlineFixationDetector,
     detect_fixations,
     detect_fixations_from_rays,
 )
-from gazeintent.camera import (
+from gazeintent.method.camera import (
     LUND2013_SCREEN,
     NEON_SCENE_1600x1200,
     PUPIL_CORE_WORLD_1280x720,
     CameraIntrinsics,
 )
-from gazeintent.types import Detection, GazeSample
+from gazeintent.method.types import Detection, GazeSample
 
 PINHOLE = CameraIntrinsics(fx=800.0, fy=800.0, cx=640.0, cy=360.0, width=1280, height=720)
 PX_PER_DEG = 800.0 * math.tan(math.radians(1.0))  # ≈ 13.96 px per degree near the centre
@@ -198,7 +198,7 @@ def test_fixation_classifier_inside_outside_and_saccade() -> None:
 
 
 def test_offline_fixation_classifier_uses_precomputed_fixations() -> None:
-    from gazeintent.baselines import OfflineFixationClassifier
+    from gazeintent.method.baselines import OfflineFixationClassifier
 
     t = np.arange(0, 0.6, 0.005)
     x = np.where(t < 0.3, 600.0, 1000.0)

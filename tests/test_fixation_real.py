@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazeintent.gesture import PUPIL_BLINK_EVENT_PADDING, GestureConfig
-from gazeintent.validate_fixations import (
+from gazeintent.method.gesture import PUPIL_BLINK_EVENT_PADDING, GestureConfig
+from gazeintent.apps.validate_fixations import (
     gesture_on_real_blinks,
     load_lund,
     load_pupil_export,
@@ -43,9 +43,9 @@ def test_rec_a_matches_pupil_players_fixations(shared_data: Path) -> None:
 
 
 def test_rec_a_online_detector_equals_offline(shared_data: Path) -> None:
-    from gazeintent.baselines import OnlineFixationDetector, detect_fixations
-    from gazeintent.camera import PUPIL_CORE_WORLD_1280x720 as cam
-    from gazeintent.types import GazeSample
+    from gazeintent.method.baselines import OnlineFixationDetector, detect_fixations
+    from gazeintent.method.camera import PUPIL_CORE_WORLD_1280x720 as cam
+    from gazeintent.method.types import GazeSample
 
     rec = load_pupil_export(_rec_a(shared_data))
     x, y = cam.normalized_to_pixels(rec.norm_x, rec.norm_y)

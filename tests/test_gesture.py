@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from gazeintent.gesture import GestureConfig, GestureConfirmer, GestureState
-from gazeintent.types import Decision, EyeEvent, EyeEventKind, GazeSample, Selection
+from gazeintent.method.gesture import GestureConfig, GestureConfirmer, GestureState
+from gazeintent.method.types import Decision, EyeEvent, EyeEventKind, GazeSample, Selection
 
 RATE = 120.0  # Hz, Pupil Core eye camera rate
 

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from gazeintent.baselines import HitScanClassifier
-from gazeintent.types import Detection, Frame, GazeSample
+from gazeintent.method.baselines import HitScanClassifier
+from gazeintent.method.types import Detection, Frame, GazeSample
 
 import numpy as np
 

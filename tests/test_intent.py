@@ -10,22 +10,13 @@ import pytest
 
 import gazeintent
 import _reference_kernels as ref
-from gazeintent.hypothesis import HypothesisCache, crop_box
-from gazeintent.intent import GazeEMD
-from gazeintent.scene import table_scene
-from gazeintent.types import Detection, EyeEvent, EyeEventKind, Frame, GazeSample
-from gazeintent.window import GazeWindow
-
-RUST = all(hasattr(gazeintent, n) for n in ref.KERNEL_NAMES)
+from gazeintent.method.hypothesis import HypothesisCache, crop_box
+from gazeintent.method.intent import GazeEMD
+from gazeintent.apps.scene import table_scene
+from gazeintent.method.types import Detection, EyeEvent, EyeEventKind, Frame, GazeSample
+from gazeintent.method.window import GazeWindow
 
 
-@pytest.fixture(autouse=True)
-def kernels(monkeypatch: pytest.MonkeyPatch) -> None:
-    """While the Rust kernels are not built into gazeintent, stand in the reference ones
-    (undone after each test)."""
-    for name in ref.KERNEL_NAMES:
-        if not hasattr(gazeintent, name):
-            monkeypatch.setattr(gazeintent, name, getattr(ref, name), raising=False)
 
 
 @pytest.fixture(scope="module")
@@ -207,7 +198,7 @@ def test_degenerate_boxes_get_inf_and_a_warning(scene, caplog):
     empty = Detection(500, 500, 500, 520, "x", track_id=7)
     outside = Detection(2000, 100, 2100, 200, "y", track_id=8)
     clf = GazeEMD(threshold=math.inf)
-    with caplog.at_level(logging.WARNING, logger="gazeintent.hypothesis"):
+    with caplog.at_level(logging.WARNING, logger="gazeintent.method.hypothesis"):
         d = clf.update(scene.image, [good, empty, outside], spread_over(good, 40))
     assert d.target == good.track_id
     assert d.distances[7] == math.inf and d.distances[8] == math.inf
@@ -258,10 +249,8 @@ def test_bad_parameters_raise():
 
 
 # ------------------------------------------------------------------------ kernels vs reference
-needs_rust = pytest.mark.skipif(not RUST, reason="Rust kernels not built into gazeintent yet")
 
 
-@needs_rust
 def test_saliency_matches_cv2(scene):
     import cv2
 
@@ -273,7 +262,6 @@ def test_saliency_matches_cv2(scene):
     np.testing.assert_array_equal(ours, ref.saliency_vsf(patch))
 
 
-@needs_rust
 def test_hypothetic_gaze_comes_from_top_l_pixels(scene):
     sal = ref.saliency_vsf(scene.image[330:580, 110:330])
     pts = np.asarray(gazeintent._core.sample_hypothetic_gaze(sal, 500, 400, 3))
@@ -282,7 +270,6 @@ def test_hypothetic_gaze_comes_from_top_l_pixels(scene):
     assert np.all(sal[pts[:, 1].astype(int), pts[:, 0].astype(int)] >= thr)
 
 
-@needs_rust
 def test_emd_kernels_match_reference():
     rng = np.random.default_rng(0)
     for _ in range(20):

@@ -15,23 +15,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gazeintent.live import LiveLoop, sim_source
-from gazeintent.pipeline import Pipeline
-from gazeintent.recording import BagWriter, replay_bag, rerun
-from gazeintent.sources import PupilRecording
-from gazeintent.types import Decision, GazeSample, Selection
+from gazeintent.apps.live import LiveLoop, sim_source
+from gazeintent.method.pipeline import Pipeline
+from gazeintent.adapters.recording import BagWriter, replay_bag, rerun
+from gazeintent.adapters.sources import PupilRecording
+from gazeintent.method.types import Decision, GazeSample, Selection
 
 pytestmark = pytest.mark.timeout(180)
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _kernels() -> None:
-    """Use the Rust kernels when built; the reference ones (tests only) otherwise."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    import _reference_kernels
-
-    _reference_kernels.install_if_missing()
 
 
 def _stop_when_finished(standin: Any, stop: threading.Event) -> threading.Thread:
@@ -49,15 +43,14 @@ def _stop_when_finished(standin: Any, stop: threading.Event) -> threading.Thread
 
 
 def test_sim_pipeline_selects_the_looked_at_objects(tmp_path: Path) -> None:
-    _kernels()
-    from gazeintent.gesture import GestureConfig, GestureConfirmer
-    from gazeintent.intent import GazeEMD
-    from gazeintent.robot import PickExecutor, PickStatus, load_pick_config, make_link
+    from gazeintent.method.gesture import GestureConfig, GestureConfirmer
+    from gazeintent.method.intent import GazeEMD
+    from gazeintent.adapters.robot import PickExecutor, PickStatus, load_pick_config, make_link
 
     src, standin, scene, rec = sim_source(speed=3.0, attempts=3, seed=2)
     boxes = scene.detections()
     link = make_link("none")
-    config = load_pick_config(REPO / "python" / "gazeintent" / "robot" / "picks_example.toml")
+    config = load_pick_config(REPO / "python" / "gazeintent" / "adapters" / "robot" / "picks_example.toml")
     executor = PickExecutor(config, link)
     bag = tmp_path / "session"
     pipeline = Pipeline(GazeEMD(), GestureConfirmer(GestureConfig(source="confidence", on_backwards="skip")),
@@ -96,7 +89,7 @@ def test_sim_pipeline_selects_the_looked_at_objects(tmp_path: Path) -> None:
     assert [s.track_id for s in res.selections] == [s.track_id for s in loop.selections]
     import argparse
 
-    from gazeintent.recording import add_arguments, main as replay_main
+    from gazeintent.adapters.recording import add_arguments, main as replay_main
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)
@@ -121,7 +114,7 @@ def test_detector_errors_are_counted_not_fatal() -> None:
 
     stop = threading.Event()
     _stop_when_finished(standin, stop)
-    from gazeintent.intent import GazeEMD
+    from gazeintent.method.intent import GazeEMD
 
     loop = LiveLoop(src, Pipeline(GazeEMD(), detector=broken, errors="count"))
     try:
@@ -137,7 +130,7 @@ def test_detector_errors_are_counted_not_fatal() -> None:
 def test_run_command_ctrl_c_shuts_down_cleanly(tmp_path: Path) -> None:
     bag = tmp_path / "live"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    p = subprocess.Popen([sys.executable, "-m", "gazeintent.cli", "run", "--source", "sim", "--detector", "none",
+    p = subprocess.Popen([sys.executable, "-m", "gazeintent.apps.cli", "run", "--source", "sim", "--detector", "none",
                           "--record", str(bag), "--bag-flush", "0.5", "--duration", "60"], env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -159,8 +152,8 @@ def test_run_command_ctrl_c_shuts_down_cleanly(tmp_path: Path) -> None:
 def test_recording_source_kinds(shared_data: Path, tmp_path: Path) -> None:
     import argparse
 
-    from gazeintent.live import _default_gesture, _recording_source
-    from gazeintent.sources import NeonRecording
+    from gazeintent.apps.live import _default_gesture, _recording_source
+    from gazeintent.adapters.sources import NeonRecording
 
     pytest.importorskip("pupil_labs.neon_recording", reason="NeonRecording needs the neon extra")
     args = argparse.Namespace(frame_size=None, speed=None)
@@ -182,9 +175,8 @@ def test_recording_source_kinds(shared_data: Path, tmp_path: Path) -> None:
 
 
 def test_saliency_runs_in_the_detection_worker_not_in_front_of_gaze(monkeypatch: pytest.MonkeyPatch) -> None:
-    _kernels()
-    import gazeintent.hypothesis as hyp
-    from gazeintent.intent import GazeEMD
+    import gazeintent.method.hypothesis as hyp
+    from gazeintent.method.intent import GazeEMD
 
     threads: list[str] = []
     real = hyp.compute_hypothesis
@@ -212,11 +204,11 @@ def test_run_without_capture_fails_with_the_reason() -> None:
     from _pupil_helpers import free_port
 
     port = free_port()
-    p = subprocess.run([sys.executable, "-m", "gazeintent.cli", "run", "--source", "pupil", "--port", str(port),
+    p = subprocess.run([sys.executable, "-m", "gazeintent.apps.cli", "run", "--source", "pupil", "--port", str(port),
                         "--detector", "none"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 1
     assert "cannot open the source" in p.stderr and f"127.0.0.1:{port}" in p.stderr
-    bad = subprocess.run([sys.executable, "-m", "gazeintent.cli", "run", "--source", "recording"],
+    bad = subprocess.run([sys.executable, "-m", "gazeintent.apps.cli", "run", "--source", "recording"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "needs exactly one PATH" in bad.stderr
 
@@ -224,8 +216,8 @@ def test_run_without_capture_fails_with_the_reason() -> None:
 def test_async_recorder_bounds_waiting_frames(tmp_path: Path) -> None:
     import numpy as np
 
-    from gazeintent.live import AsyncRecorder
-    from gazeintent.types import Frame
+    from gazeintent.apps.live import AsyncRecorder
+    from gazeintent.method.types import Frame
 
     gate = threading.Event()
 
@@ -259,8 +251,8 @@ def test_run_video_writes_the_annotated_frames_as_processed(tmp_path: Path) -> N
     """``run --video``: every frame the detection worker processed, drawn with its boxes."""
     import cv2
 
-    from gazeintent.annotate import VideoSink
-    from gazeintent.intent import GazeEMD
+    from gazeintent.adapters.annotate import VideoSink
+    from gazeintent.method.intent import GazeEMD
 
     src, standin, scene, _ = sim_source(speed=4.0, attempts=1, seed=4)
     boxes = scene.detections()
@@ -291,8 +283,8 @@ def test_a_clock_epoch_of_the_source_is_recorded_in_the_bag(tmp_path: Path) -> N
     timestamps (a new clock epoch) and the session bag says so."""
     from _pupil_helpers import request, wait_until
 
-    from gazeintent.recording import SourceEvent
-    from gazeintent.sources import PupilCapture, PupilCaptureStandIn, synthetic_timeline
+    from gazeintent.adapters.recording import SourceEvent
+    from gazeintent.adapters.sources import PupilCapture, PupilCaptureStandIn, synthetic_timeline
 
     standin = PupilCaptureStandIn(synthetic_timeline(3.0, lambda t: (0.5, 0.5, 1.0), frame_size=(160, 120), t0=1000.0),
                                   loop=True, wait_for_subscriber=True).start()

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gazeintent.types import GazeSample
+from gazeintent.method.types import GazeSample
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -31,7 +31,7 @@ def _closures(clip: Any) -> dict[str, tuple[int, float]]:
     (tests/data/labels_neon_scene_phone_clip.csv, made by looking at the frames): each starts
     right after the last sample of a labelled look — the phone look before the wearer looks up
     (1.52-2.22 s), and the trees look (2.40-3.02 s) — in different loops of the stream."""
-    from gazeintent.realdata import NOTHING, looks
+    from gazeintent.apps.realdata import NOTHING, looks
 
     all_looks = looks(clip.times, clip.labels)
     phone = next(lk for lk in all_looks if lk.label == "cell phone" and lk.duration >= 0.6)
@@ -40,7 +40,7 @@ def _closures(clip: Any) -> dict[str, tuple[int, float]]:
 
 
 def _looped_timeline(clip: Any) -> tuple[list[Any], dict[str, tuple[float, float]], float]:
-    from gazeintent.sources.standin import timeline_from_samples
+    from gazeintent.adapters.sources.standin import timeline_from_samples
 
     ft = clip.frame_timestamps
     span = float(ft[-1]) + 1 / 30
@@ -63,27 +63,27 @@ def _dry_run_config() -> Any:
     """``gazeintent picks-example --dry-run``: profiles for the COCO labels ("cell phone" too)."""
     import tomllib
 
-    from gazeintent.robot.config import parse_pick_config
-    from gazeintent.robot.picks_example import example_toml
+    from gazeintent.adapters.robot.config import parse_pick_config
+    from gazeintent.apps.picks_example import example_toml
 
     return parse_pick_config(tomllib.loads(example_toml(dry_run=True)), source="picks-example --dry-run")
 
 
 def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_the_trees(shared_data: Path, tmp_path: Path) -> None:
-    from gazeintent.detection.models import ModelUnavailableError, load_default_detector
-    from gazeintent.gesture import GestureConfig
-    from gazeintent.live import LiveLoop, make_pipeline
-    from gazeintent.recording import BagWriter, replay_bag
-    from gazeintent.robot import PickExecutor, make_link
-    from gazeintent.sources.pupil_capture import PupilCapture
-    from gazeintent.sources.standin import PupilCaptureStandIn
-    from gazeintent.types import Decision
+    from gazeintent.adapters.detection.models import ModelUnavailableError, load_default_detector
+    from gazeintent.method.gesture import GestureConfig
+    from gazeintent.apps.live import LiveLoop, make_pipeline
+    from gazeintent.adapters.recording import BagWriter, replay_bag
+    from gazeintent.adapters.robot import PickExecutor, make_link
+    from gazeintent.adapters.sources.pupil_capture import PupilCapture
+    from gazeintent.adapters.sources.standin import PupilCaptureStandIn
+    from gazeintent.method.types import Decision
 
     try:
         detector = load_default_detector()
     except ModelUnavailableError as e:
         pytest.skip(f"default detector not installed ('gazeintent fetch-model'): {e}")
-    from gazeintent.realdata import NEON_CLIP, flips_per_second, load_clip
+    from gazeintent.apps.realdata import NEON_CLIP, flips_per_second, load_clip
 
     clip = load_clip(NEON_CLIP, shared_data)
     attention = GestureConfig().attention_window + GestureConfig().guard

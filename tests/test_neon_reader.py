@@ -12,12 +12,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from gazeintent.sources.neon import (
+from gazeintent.adapters.sources.neon import (
     NEON_EXTRA_INSTALL,
     NeonRecording,
     read_neon_calibration,
 )
-from gazeintent.types import EyeEvent, EyeEventKind, Frame, GazeSample
+from gazeintent.method.types import EyeEvent, EyeEventKind, Frame, GazeSample
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -224,7 +224,7 @@ def test_without_the_extra_one_line_names_the_install(tmp_path: Path, monkeypatc
     msg = str(e.value)
     assert "\n" not in msg and "pip install 'gazeintent[neon]'" in msg and "pupil-labs-neon-recording" in msg
     # through the CLI the brackets survive rich's markup
-    from gazeintent import cli
+    from gazeintent.apps import cli
 
     assert cli.main(["run", "--source", "recording", str(folder), "--detector", "none"]) == 1
     err = capsys.readouterr().err
@@ -239,7 +239,7 @@ def test_events_of_the_clip_are_aperture_free(shared_data: Path, neon_extra: obj
 
 def test_named_neon_camera_is_the_clips_module_only(shared_data: Path) -> None:
     """NEON_SCENE_1600x1200 is the clip's calibration.bin rounded — and not the demo's module."""
-    from gazeintent.camera import NEON_SCENE_1600x1200 as named
+    from gazeintent.method.camera import NEON_SCENE_1600x1200 as named
 
     clip = read_neon_calibration(shared_data / CLIP / "raw" / "calibration.bin")
     demo = read_neon_calibration(shared_data / DEMO / "raw" / "calibration.bin")

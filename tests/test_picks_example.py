@@ -11,14 +11,14 @@ from pathlib import Path
 
 import pytest
 
-from gazeintent.cli import main
-from gazeintent.detection.coco import COCO_NAMES
-from gazeintent.robot import UR_JOINT_NAMES, LinkTopics, load_pick_config
-from gazeintent.robot.config import check_velocity
-from gazeintent.robot.executor import build_trajectory
-from gazeintent.robot.picks_example import HOME
-from gazeintent.robot.sim import plan
-from gazeintent.scene import table_scene
+from gazeintent.apps.cli import main
+from gazeintent.adapters.detection.coco import COCO_NAMES
+from gazeintent.adapters.robot import UR_JOINT_NAMES, LinkTopics, load_pick_config
+from gazeintent.adapters.robot.config import check_velocity
+from gazeintent.adapters.robot.executor import build_trajectory
+from gazeintent.apps.picks_example import HOME
+from gazeintent.apps.robot_sim import plan
+from gazeintent.apps.scene import table_scene
 
 
 def _printed(capsys: pytest.CaptureFixture[str], tmp_path: Path, *args: str) -> Path:
@@ -67,7 +67,7 @@ def test_the_no_hardware_recipe_completes_picks(capsys: pytest.CaptureFixture[st
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(50, 190)), PYTHONUNBUFFERED="1")
     env.pop("CYCLONEDDS_URI", None)
     log = tmp_path / "traj.jsonl"
-    sim = subprocess.Popen([sys.executable, "-m", "gazeintent.cli", "robot-sim", "--localhost", "--duration", "120",
+    sim = subprocess.Popen([sys.executable, "-m", "gazeintent.apps.cli", "robot-sim", "--localhost", "--duration", "120",
                             "--trajectory-log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                            text=True, env=env)
     try:
@@ -76,7 +76,7 @@ def test_the_no_hardware_recipe_completes_picks(capsys: pytest.CaptureFixture[st
         reader.start()
         reader.join(30)
         assert ready and "robot-sim ready" in ready[0], ready
-        run = subprocess.run([sys.executable, "-m", "gazeintent.cli", "run", "--source", "sim", "--detector", "scene",
+        run = subprocess.run([sys.executable, "-m", "gazeintent.apps.cli", "run", "--source", "sim", "--detector", "scene",
                               "--robot", "dds", "--picks", str(picks), "--localhost", "--duration", "40"],
                              capture_output=True, text=True, env=env, timeout=300)
     finally:

@@ -1,4 +1,4 @@
-"""gazeintent.pipeline: the one per-sample step every caller runs."""
+"""gazeintent.method.pipeline: the one per-sample step every caller runs."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from gazeintent.baselines import FixationClassifier, HitScanClassifier
-from gazeintent.camera import CameraIntrinsics
-from gazeintent.gesture import GestureConfirmer
-from gazeintent.intent import MEASURE_DEFAULTS, GazeEMD, GazeEMDConfig
-from gazeintent.pipeline import Classifier, Confirmer, Pipeline, TrackedFrame
-from gazeintent.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample
+from gazeintent.method.baselines import FixationClassifier, HitScanClassifier
+from gazeintent.method.camera import CameraIntrinsics
+from gazeintent.method.gesture import GestureConfirmer
+from gazeintent.method.intent import MEASURE_DEFAULTS, GazeEMD, GazeEMDConfig
+from gazeintent.method.pipeline import Classifier, Confirmer, Pipeline, TrackedFrame
+from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample
 
 IMAGE = np.random.default_rng(0).integers(0, 255, (240, 320, 3), dtype=np.uint8)
 CUP = Detection(40, 40, 140, 160, "cup", 0.9)
@@ -121,9 +121,9 @@ def test_each_measure_uses_its_own_tuned_threshold_and_selects(measure: str) -> 
     """GazeEMD(measure=...) — what run --measure and replay --measure build — takes that
     measure's tuned bin width and threshold; with EMD's threshold KL never selected anything.
     Checked on simulated interaction (the paper's second experiment, one participant)."""
-    from gazeintent.evaluation import match_selections, run_recording
-    from gazeintent.scene import table_scene
-    from gazeintent.simulate import interaction_script, make_participant, simulate
+    from gazeintent.apps.evaluation import match_selections, run_recording
+    from gazeintent.apps.scene import table_scene
+    from gazeintent.apps.simulate import interaction_script, make_participant, simulate
 
     clf = GazeEMD(measure=measure)  # type: ignore[arg-type]
     bw, th = MEASURE_DEFAULTS[(measure, "radial")]

@@ -1,5 +1,5 @@
 """Ground truth of the real clips (tests/data/labels_*.csv, boxes_hand_*.csv), the loader and the
-scoring functions of gazeintent.realdata. Tests that need ../shared/data skip when it is absent."""
+scoring functions of gazeintent.apps.realdata. Tests that need ../shared/data skip when it is absent."""
 
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazeintent import realdata as rd
-from gazeintent.camera import CameraIntrinsics
-from gazeintent.types import GazeSample
+from gazeintent.apps import realdata as rd
+from gazeintent.method.camera import CameraIntrinsics
+from gazeintent.method.types import GazeSample
 
 DATA = Path(__file__).parent / "data"
 N_SAMPLES = {rd.NEON_CLIP: 639, rd.PI_CLIP: 145}

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazeintent.sources.standin import card_image
-from gazeintent.recording import (BagReader, BagWriter, Detections, H264Decoder, TOPICS, add_arguments,
+from gazeintent.adapters.sources.standin import card_image
+from gazeintent.adapters.recording import (BagReader, BagWriter, Detections, H264Decoder, TOPICS, add_arguments,
                                   main as replay_main, make_typestore, replay_bag)
-from gazeintent.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
+from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -127,8 +127,8 @@ def test_writer_rejects_bad_input(tmp_path: Path) -> None:
 
 CHILD = textwrap.dedent("""
     import sys, time
-    from gazeintent.recording import BagWriter
-    from gazeintent.types import GazeSample
+    from gazeintent.adapters.recording import BagWriter
+    from gazeintent.method.types import GazeSample
     w = BagWriter(sys.argv[1], flush_interval=0.1)
     last = -1
     for i in range(1_000_000):
@@ -264,8 +264,8 @@ def test_frame_rate_and_quality_settings(tmp_path: Path) -> None:
 def test_run_options_reach_the_writer() -> None:
     import argparse
 
-    from gazeintent.live import add_arguments as run_arguments
-    from gazeintent.recording import bag_writer_options
+    from gazeintent.apps.live import add_arguments as run_arguments
+    from gazeintent.adapters.recording import bag_writer_options
 
     parser = argparse.ArgumentParser()
     run_arguments(parser)
@@ -285,7 +285,7 @@ from dataclasses import dataclass, field  # noqa: E402
 from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.idl import types as t  # noqa: E402
 
-from gazeintent.robot.messages import Time  # noqa: E402
+from gazeintent.adapters.robot.messages import Time  # noqa: E402
 
 
 @dataclass
@@ -492,9 +492,9 @@ def test_replay_video_draws_the_recorded_session(tmp_path: Path, capsys: pytest.
 
 def _neon_items(d: Path) -> tuple[list, list[np.ndarray], dict[int, tuple[float, float, float, float]]]:
     """The Neon clip as the live loop records it: frames, 200 Hz gaze, the hand-drawn phone box of
-    each frame (track 1, tests/data/boxes_hand_neon_scene_phone_clip.csv via gazeintent.realdata)
+    each frame (track 1, tests/data/boxes_hand_neon_scene_phone_clip.csv via gazeintent.apps.realdata)
     and a decision per sample (gaze inside the box or not)."""
-    from gazeintent.realdata import NEON_CLIP, load_clip
+    from gazeintent.apps.realdata import NEON_CLIP, load_clip
 
     clip = load_clip(NEON_CLIP, d.parent)
     frames = [clip.frame(i) for i in range(clip.n_frames)]

@@ -9,9 +9,9 @@ from typing import Any
 import pytest
 import yaml
 
-from gazeintent.robot import PickConfigError, UR_JOINT_NAMES, load_pick_config, parse_pick_config
+from gazeintent.adapters.robot import PickConfigError, UR_JOINT_NAMES, load_pick_config, parse_pick_config
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "python" / "gazeintent" / "robot" / "picks_example.toml"
+EXAMPLE = Path(__file__).resolve().parents[1] / "python" / "gazeintent" / "adapters" / "robot" / "picks_example.toml"
 HOME = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
 
 

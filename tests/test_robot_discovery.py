@@ -22,16 +22,16 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from gazeintent.robot import LinkError
-from gazeintent.robot import messages as m
-from gazeintent.robot.dds_link import (
+from gazeintent.adapters.robot import LinkError
+from gazeintent.adapters.robot import messages as m
+from gazeintent.adapters.robot.dds_link import (
     DEFAULT_DISCOVERY_RANGE,
     DdsNode,
     Discovery,
     cyclonedds_config,
     resolve_discovery,
 )
-from gazeintent.robot.link import loopback_config_path, rclpy_discovery_env
+from gazeintent.adapters.robot.link import loopback_config_path, rclpy_discovery_env
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -315,7 +315,7 @@ def test_robot_sim_localhost_flag_overrides_cyclonedds_uri() -> None:
     got: list[Any] = []
     node = DdsNode(domain, discovery=LOCALHOST)
     node.subscribe("/joint_states", m.JointState, lambda s: (got.append(s), len(got) >= 5 and states.set()))
-    proc = subprocess.Popen([sys.executable, "-m", "gazeintent.cli", "robot-sim", "--localhost", "--duration", "60",
+    proc = subprocess.Popen([sys.executable, "-m", "gazeintent.apps.cli", "robot-sim", "--localhost", "--duration", "60",
                              "--rate", "50"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env=_env(ROS_DOMAIN_ID=str(domain), CYCLONEDDS_URI=isolating))
     try:

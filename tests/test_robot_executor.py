@@ -26,13 +26,13 @@ import pytest
 from cyclonedds.domain import DomainParticipant
 from rosbags.typesys import Stores
 
-from gazeintent.robot import PickExecutor, PickStatus, UR_JOINT_NAMES, make_link, parse_pick_config, use_loopback
-from gazeintent.robot import messages as m
-from gazeintent.robot.executor import build_trajectory
-from gazeintent.robot.link import RobotLink
-from gazeintent.robot.probe import RawCapture
-from gazeintent.robot.sim import plan
-from gazeintent.types import Decision, Selection
+from gazeintent.adapters.robot import PickExecutor, PickStatus, UR_JOINT_NAMES, make_link, parse_pick_config, use_loopback
+from gazeintent.adapters.robot import messages as m
+from gazeintent.adapters.robot.executor import build_trajectory
+from gazeintent.adapters.robot.link import RobotLink
+from gazeintent.apps.probe import RawCapture
+from gazeintent.apps.robot_sim import plan
+from gazeintent.method.types import Decision, Selection
 
 use_loopback()
 
@@ -104,7 +104,7 @@ class Sim:
 def start_sim(domain: int, log: Path, *extra: str) -> Sim:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gazeintent.cli", "robot-sim", "--rate", "100", "--duration", "60",
+        [sys.executable, "-m", "gazeintent.apps.cli", "robot-sim", "--rate", "100", "--duration", "60",
          "--gripper-speed", "20", "--trajectory-log", str(log), *extra],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
     )
@@ -373,10 +373,10 @@ def test_sim_stops_cleanly_on_ctrl_c_and_on_duration(tmp_path: Path) -> None:
     out = robot.stop()
     assert robot.proc.returncode == 0 and "robot-sim stopped after 0 trajectories" in out
     env = dict(os.environ, ROS_DOMAIN_ID=str(BASE_DOMAIN + 3))
-    done = subprocess.run([sys.executable, "-m", "gazeintent.cli", "robot-sim", "--duration", "0.3"],
+    done = subprocess.run([sys.executable, "-m", "gazeintent.apps.cli", "robot-sim", "--duration", "0.3"],
                           capture_output=True, text=True, env=env, timeout=30)
     assert done.returncode == 0 and "robot-sim stopped" in done.stdout
-    bad = subprocess.run([sys.executable, "-m", "gazeintent.cli", "robot-sim", "--duration", "-1"],
+    bad = subprocess.run([sys.executable, "-m", "gazeintent.apps.cli", "robot-sim", "--duration", "-1"],
                          capture_output=True, text=True, env=env, timeout=30)
     assert bad.returncode == 2 and "argument --duration: must be > 0" in bad.stderr
 
@@ -385,7 +385,7 @@ def test_a_second_process_discovers_ros_type_names_and_qos(sim: Sim, link: Robot
     """DCPSPublication as seen from another process: our writer looks like a ROS 2 publisher."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(sim.domain))
     done = subprocess.run(
-        [sys.executable, "-m", "gazeintent.robot.probe", "--wait", "10",
+        [sys.executable, "-m", "gazeintent", "ros-probe", "--wait", "10",
          "--until-topic", "rt/scaled_joint_trajectory_controller/joint_trajectory"],
         capture_output=True, text=True, env=env, timeout=60,
     )

@@ -9,10 +9,10 @@ import os
 
 import pytest
 
-from gazeintent.robot import LinkError, LinkTopics, make_link, use_loopback
-from gazeintent.robot import link as link_mod
-from gazeintent.robot.link import dds_topic_name, decision_json, loopback_config_path, selection_detection, selection_json
-from gazeintent.types import Decision, Detection, Selection
+from gazeintent.adapters.robot import LinkError, LinkTopics, make_link, use_loopback
+from gazeintent.adapters.robot import link as link_mod
+from gazeintent.adapters.robot.link import dds_topic_name, decision_json, loopback_config_path, selection_detection, selection_json
+from gazeintent.method.types import Decision, Detection, Selection
 
 use_loopback()
 
@@ -112,9 +112,9 @@ def test_subscribe_detections_delivers_messages_over_dds() -> None:
     import random
     import threading
 
-    from gazeintent.robot import messages as m
-    from gazeintent.robot.dds_link import DdsNode
-    from gazeintent.robot.link import detection_converter
+    from gazeintent.adapters.robot import messages as m
+    from gazeintent.adapters.robot.dds_link import DdsNode
+    from gazeintent.adapters.robot.link import detection_converter
 
     domain = random.randint(50, 200)
     link = make_link("dds", domain_id=domain)

@@ -15,8 +15,8 @@ from typing import Any
 import pytest
 from rosbags.typesys import Stores
 
-from gazeintent.robot import messages as m
-from gazeintent.robot.link import use_loopback
+from gazeintent.adapters.robot import messages as m
+from gazeintent.adapters.robot.link import use_loopback
 
 use_loopback()
 
@@ -130,8 +130,8 @@ def test_wire_bytes_equal_rosbags() -> None:
     """What a DDS reader receives off the wire is byte-identical to rosbags' serialisation."""
     from cyclonedds.domain import DomainParticipant
 
-    from gazeintent.robot.dds_link import DdsNode
-    from gazeintent.robot.probe import RawCapture
+    from gazeintent.adapters.robot.dds_link import DdsNode
+    from gazeintent.apps.probe import RawCapture
 
     domain = random.randint(50, 200)
     node = DdsNode(domain)

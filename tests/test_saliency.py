@@ -3,7 +3,6 @@ handling (gray/BGR, strided crops, threads) and robustness against garbage input
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import gazeintent
+from gazeintent.apps.data_paths import shared_data_dir
 
 cv2 = pytest.importorskip("cv2", reason="OpenCV (cv2) is not installed")
 
@@ -24,11 +24,8 @@ needs_cv2_saliency = pytest.mark.skipif(
 
 
 def shared_data() -> Path:
-    """``<repo>/../shared/data`` unless ``GAZEINTENT_SHARED_DATA`` points elsewhere."""
-    env = os.environ.get("GAZEINTENT_SHARED_DATA")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[1].parent / "shared" / "data"
+    """The data folder (``$GAZEINTENT_DATA`` or ``<repo>/../shared/data``); a missing path when absent."""
+    return shared_data_dir() or Path("/nonexistent/gazeintent-data")
 
 
 def opencv_vsf(image: np.ndarray) -> np.ndarray:

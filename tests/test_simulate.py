@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from gazeintent.scene import HEIGHT, WIDTH, single_object_scene, table_scene
-from gazeintent.simulate import (
+from gazeintent.apps.scene import HEIGHT, WIDTH, single_object_scene, table_scene
+from gazeintent.apps.simulate import (
     FRAME_HZ,
     GAZE_HZ,
     PX_PER_DEG,
@@ -18,7 +18,7 @@ from gazeintent.simulate import (
     observing_script,
     simulate,
 )
-from gazeintent.types import EyeEventKind
+from gazeintent.method.types import EyeEventKind
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,9 @@ import cv2
 import numpy as np
 import pytest
 
-from gazeintent.sources import EndOfStream, NeonRecording, PupilRecording
-from gazeintent.sources.base import OrderGuard
-from gazeintent.types import EyeEvent, EyeEventKind, Frame, GazeSample
+from gazeintent.adapters.sources import EndOfStream, NeonRecording, PupilRecording
+from gazeintent.adapters.sources.base import OrderGuard
+from gazeintent.method.types import EyeEvent, EyeEventKind, Frame, GazeSample
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -178,7 +178,7 @@ def test_order_guard_policies() -> None:
 def test_neon_realtime_without_the_extra_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
     import sys
 
-    from gazeintent.sources import NeonRealtime
+    from gazeintent.adapters.sources import NeonRealtime
 
     monkeypatch.setitem(sys.modules, "pupil_labs.realtime_api", None)  # as if not installed
     with pytest.raises(ImportError, match=r"pip install 'gazeintent\[neon\]' \(package pupil-labs-realtime-api\)"):

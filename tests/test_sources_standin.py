@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import zmq
 
-from gazeintent.sources import PupilCapture, PupilCaptureStandIn, synthetic_timeline, timeline_from_recording
-from gazeintent.sources.pupil_capture import MalformedMessage, decode_frame
-from gazeintent.sources.standin import card_image
-from gazeintent.types import EyeEvent, EyeEventKind, Frame, GazeSample
+from gazeintent.adapters.sources import PupilCapture, PupilCaptureStandIn, synthetic_timeline, timeline_from_recording
+from gazeintent.adapters.sources.pupil_capture import MalformedMessage, decode_frame
+from gazeintent.adapters.sources.standin import card_image
+from gazeintent.method.types import EyeEvent, EyeEventKind, Frame, GazeSample
 
 from _pupil_helpers import free_port, pack, request, wait_until
 
@@ -385,7 +385,7 @@ def test_pupil_sim_command_serves_the_protocol(shared_data: Path) -> None:
 
     port = free_port()
     export = shared_data / "pupil_tutorials_core_export" / "rec_A_fix_blink"
-    p = subprocess.Popen([sys.executable, "-m", "gazeintent.cli", "pupil-sim", "--recording", str(export),
+    p = subprocess.Popen([sys.executable, "-m", "gazeintent.apps.cli", "pupil-sim", "--recording", str(export),
                           "--port", str(port), "--duration", "30"],
                          stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))
     try:

@@ -2,7 +2,10 @@
 
 The numeric kernels (VSF saliency, hypothetic-gaze sampling, signatures, transportation-simplex
 EMD, KL / Bhattacharyya, 1-NN with null rejection) are Rust, in ``gazeintent._core``; they are
-re-exported here. The Python layer holds I/O, state machines, orchestration and the CLI.
+re-exported here with the main classes of the method layer. The package has three layers, each
+importing only from those below it: :mod:`gazeintent.method` (classifiers, gesture, pipeline),
+:mod:`gazeintent.adapters` (detection, sources, ROS messages, robot, recording) and
+:mod:`gazeintent.apps` (CLI commands, live loop, demo, evaluation, simulator).
 """
 
 from __future__ import annotations
@@ -20,12 +23,12 @@ from gazeintent._core import (  # the kernel API, documented in _core.pyi
     saliency_vsf,
     signature,
 )
-from gazeintent.classifiers import make_classifier
-from gazeintent.gesture import GestureConfig, GestureConfirmer
-from gazeintent.decision import DecisionModel, default_classifier
-from gazeintent.intent import GazeEMD, GazeEMDConfig
-from gazeintent.pipeline import Pipeline, Step, TrackedFrame
-from gazeintent.types import (
+from gazeintent.method.classifiers import make_classifier
+from gazeintent.method.gesture import GestureConfig, GestureConfirmer
+from gazeintent.method.decision import DecisionModel, default_classifier
+from gazeintent.method.intent import GazeEMD, GazeEMDConfig
+from gazeintent.method.pipeline import Pipeline, Step, TrackedFrame
+from gazeintent.method.types import (
     Decision,
     Detection,
     EyeEvent,

@@ -1,0 +1,653 @@
+"""The decision model: an online Bayesian filter over {nothing, each tracked object}, per gaze sample.
+
+The paper's GazeEMD decides every sample afresh (1-NN with a null-rejection threshold on the
+EMD); on real gaze a steady fixation on one spot of an object gives a narrow radial histogram
+that the saliency hypothesis, spread over the whole box, does not match within the threshold,
+while the in-box rules collapse once a calibration error pushes the gaze out of the box. This
+model combines what each cue is good at and integrates it over time:
+
+State
+    ``s ∈ {nothing} ∪ {tracked objects in force}``; the posterior ``p(s)`` is carried from
+    sample to sample (a hidden Markov model's forward filter).
+
+Transition (sticky)
+    between two usable samples ``dt`` seconds apart, the person keeps looking at the same
+    thing with probability ``1 − ε`` and otherwise "re-draws" the state uniformly,
+    ``ε = 1 − exp(−switch_rate · dt)``. A switch therefore costs probability, and the cost is
+    per second, not per sample, so the filter behaves alike at 77 Hz (Pupil Invisible) and
+    200 Hz (Neon, the simulator). An object that appears (a new track id) starts with no mass
+    and receives its share ``ε / M`` through the transition; the mass of an object that
+    disappears goes to *nothing* (what was looked at is no longer there). Before the first
+    objects are seen nothing is known, so the first objects start from a uniform posterior.
+
+Evidence (calibrated on labelled data)
+    per object ``j`` a log likelihood ratio "looked at ``j``" vs "not looked at ``j``" from its
+    cues (:class:`Cues`):
+
+    * ``angle_now`` — the visual angle (degrees) from the current gaze sample to the nearest
+      point of the box (0 inside), through the camera's intrinsics (local degrees per pixel at
+      the box, from :meth:`~gazeintent.method.camera.CameraIntrinsics.pixel_to_ray`);
+    * ``angle_smooth`` — the same for an exponentially smoothed gaze (time constant
+      ``smooth_s``): the dwell of the gaze near the box, robust to single noisy samples;
+    * ``angle_excess`` — ``max(angle_smooth − tolerance_deg, 0)``: the part of the distance a
+      calibration error of up to ``tolerance_deg`` cannot explain, so the fitted evidence can
+      be nearly flat within the tolerance and fall steeply beyond it;
+    * ``emd`` — the paper's EMD between the saliency hypothesis and the gaze window (GazeEMD's
+      distances, box diagonals, capped at ``emd_cap``): saliency-shaped evidence that does not
+      need the gaze to be inside the box.
+
+    (A cue of the box's angular area was tried — of two boxes containing the gaze the smaller
+    is the likelier — and dropped: with one object per scene in most of the data its weight
+    only learnt each data set's object size, and it broke the transfer between clips.)
+
+    :class:`Evidence` is a logistic regression of "the label is this object" on these cues
+    (scikit-learn, :func:`fit_evidence`), fitted on labelled samples with injected calibration
+    offsets (so the learnt tolerance is the calibration error the data show); its log odds minus
+    the training base rate's log odds is the log likelihood ratio (Bayes), and *nothing* has
+    ratio 1. Consecutive samples are far from independent (the EMD window alone spans 200 ms),
+    so the per-sample ratio is tempered: ``log p(s) += evidence_rate · dt · clip(log LR, ±llr_cap)``
+    — ``evidence_rate`` (1/s) is how many independent observations one second of gaze is worth.
+
+Implicit recalibration (optional, ``recalibrate_s > 0``)
+    while the posterior is confident (≥ ``recal_confidence``) in one object, the offset
+    between the smoothed gaze and the nearest point of that object's box shrunk by
+    ``recal_margin`` of its size is folded into a slowly varying calibration offset (time
+    constant ``recalibrate_s``, magnitude at most ``recal_max_deg``), which is subtracted from
+    every later sample. On by default (2 s): see docs/evaluation.md, "Decision model", for what
+    it measured.
+
+The decision is the state of highest posterior; ``Decision.distances[j] = 1 − p(j)``. The
+defaults of :class:`DecisionParams` and :data:`DEFAULT_EVIDENCE` were fitted by
+``benches/fit_decision.py`` (what was fitted on which data is stated there and in
+docs/evaluation.md).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from gazeintent.method.camera import CameraIntrinsics
+from gazeintent.method.types import (
+    Decision,
+    Detection,
+    EyeEvent,
+    EyeEventKind,
+    Frame,
+    GazeSample,
+)
+
+__all__ = [
+    "DecisionModel",
+    "DecisionParams",
+    "Evidence",
+    "DEFAULT_EVIDENCE",
+    "CUE_NAMES",
+    "Geometry",
+    "TraceStep",
+    "GazeFilter",
+    "box_geometry",
+    "fit_evidence",
+    "replay",
+    "nominal_camera",
+]
+
+CUE_NAMES: tuple[str, ...] = ("angle_now", "angle_smooth", "angle_excess", "emd")
+
+
+@dataclass(frozen=True, slots=True)
+class DecisionParams:
+    """Every parameter of the decision model, with its unit and why it has its default.
+
+    switch_rate:
+        1/s. Rate at which the person re-draws what they look at (a switch costs probability
+        ``1 − exp(−switch_rate·dt)``). Fitted: grid {0.3, 1, 3} maximising the objective of
+        ``benches/fit_decision.py`` (kappa on real clips and simulator, flips penalised); 3/s.
+    evidence_rate:
+        1/s. Independent observations one second of gaze is worth (tempers the per-sample
+        evidence, whose samples are correlated). Fitted with ``switch_rate``.
+    llr_cap:
+        nats. Per-sample log likelihood ratios are clipped to ±this, so that no single
+        (outlier) sample decides. 8 nats ≈ a 3000:1 ratio: far gaze is strong, not infinite,
+        evidence.
+    smooth_s:
+        s. Time constant of the exponentially smoothed gaze behind ``angle_smooth`` and the
+        recalibration: about one fixation's worth of samples (Pupil's minimum fixation is
+        80 ms), short enough to follow a saccade to the next object within ~0.2 s.
+    tolerance_deg:
+        degrees. The calibration error the ``angle_excess`` cue tolerates (head-mounted
+        trackers: 1.5–2.5° common in the field, the evaluation injects up to 5°). Fitted on the
+        grid {2, 3, 4}: 2°.
+    emd_cap:
+        box diagonals. GazeEMD distances above it (and inf: empty window) count as this value;
+        beyond ~2 diagonals the EMD only says "far", which the angles already say.
+    angle_cap:
+        degrees. Angles above it count as this value: beyond the largest calibration error
+        considered (5°) plus the tolerance's slack, "far" is all the angle can say, and a linear
+        fit over a longer range lets the far samples bend the slope near the box.
+    min_confidence:
+        gaze samples below it are not evidence (Pupil's advice: 0.6); only time passes.
+    max_dt:
+        s. Longer gaps between usable samples are treated as this long (a tracking loss must
+        not let the transition forget everything at once).
+    recalibrate_s:
+        s. Time constant of the implicit recalibration; 0 = off. Fitted on {0, 2}: every fit
+        chose 2 s (what it changes: docs/evaluation.md, "Decision model").
+    recal_confidence:
+        posterior probability above which the believed object teaches the offset.
+    recal_margin:
+        fraction of the box's half-size by which the box is shrunk for the recalibration target
+        (the gaze is pulled into the box's inner part, not to its very edge).
+    recal_max_deg:
+        degrees. Bound on the estimated offset's magnitude (beyond what calibration error does).
+    """
+
+    switch_rate: float = 3.0
+    evidence_rate: float = 40.0
+    llr_cap: float = 8.0
+    smooth_s: float = 0.08
+    tolerance_deg: float = 2.0
+    emd_cap: float = 2.0
+    angle_cap: float = 8.0
+    min_confidence: float = 0.6
+    max_dt: float = 0.1
+    recalibrate_s: float = 2.0
+    recal_confidence: float = 0.95
+    recal_margin: float = 0.5
+    recal_max_deg: float = 6.0
+
+    def __post_init__(self) -> None:
+        for name in ("switch_rate", "evidence_rate", "llr_cap", "smooth_s", "emd_cap", "angle_cap", "max_dt"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        for name in ("tolerance_deg", "recalibrate_s", "recal_max_deg"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be ≥ 0, got {v!r}")
+        if not 0.0 < self.recal_confidence <= 1.0:
+            raise ValueError(f"recal_confidence must lie in (0, 1], got {self.recal_confidence!r}")
+        if not 0.0 <= self.recal_margin < 1.0:
+            raise ValueError(f"recal_margin must lie in [0, 1), got {self.recal_margin!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Evidence:
+    """Calibrated per-object evidence: a logistic regression of "looked at this object" on the
+    cues (:data:`CUE_NAMES`, in that order). ``weights`` are per cue unit (1/degree for the
+    angles, 1/box diagonal for the EMD), ``bias`` in nats, ``base_rate`` the fraction of positive
+    (object, sample) pairs in the data it was fitted on — its log odds are subtracted so that
+    the result is a likelihood ratio, not a posterior. ``source`` says what it was fitted on."""
+
+    weights: tuple[float, ...]
+    bias: float
+    base_rate: float
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if len(self.weights) != len(CUE_NAMES):
+            raise ValueError(f"need {len(CUE_NAMES)} weights ({', '.join(CUE_NAMES)}), got {len(self.weights)}")
+        if not 0.0 < self.base_rate < 1.0:
+            raise ValueError(f"base_rate must lie in (0, 1), got {self.base_rate!r}")
+
+    @property
+    def offset(self) -> float:
+        """Bias minus the base rate's log odds (nats): the log LR of all-zero cues."""
+        return self.bias - math.log(self.base_rate / (1.0 - self.base_rate))
+
+    def log_lr(self, cues: np.ndarray) -> np.ndarray:
+        """Log likelihood ratios (nats) of cue rows (N, len(CUE_NAMES))."""
+        return np.asarray(cues, dtype=np.float64) @ np.asarray(self.weights) + self.offset
+
+    def probability(self, cues: np.ndarray) -> np.ndarray:
+        """The regression's own P(looked at | cues) at its training base rate (for checking the
+        calibration on held-out data)."""
+        z = np.asarray(cues, dtype=np.float64) @ np.asarray(self.weights) + self.bias
+        return 1.0 / (1.0 + np.exp(-z))
+
+
+# Fitted by benches/fit_decision.py on both real clips (hand and detector boxes of the Neon clip,
+# hand boxes of the PI clip; each under 17 calibration conditions: none, 2.5° and 5° in 8
+# directions) + the simulator's tuning participants (base seed 101). Held-out figures (fit on one
+# clip, scored on the other and on the evaluation seeds) are in docs/evaluation.md.
+# Units: weights per degree (angle cues) and per box diagonal (EMD); bias in nats.
+DEFAULT_EVIDENCE = Evidence(
+    weights=(-1.5260873069456262, -0.4812009742064744, 1.1760609432385896, -1.7665999041885343),
+    bias=3.337926570037029,
+    base_rate=0.5902858337705531,
+    source="benches/fit_decision.py: Neon clip (hand + detector boxes) + PI clip (hand boxes), 17 offset "
+           "conditions each, + simulator tuning seeds 101",
+)
+DEFAULT_PARAMS = DecisionParams()
+
+
+def nominal_camera(width: int, height: int) -> CameraIntrinsics:
+    """A pinhole stand-in when no intrinsics are known: focal length 0.6 × the image width
+    (Neon 0.56, Pupil Core 0.65, Pupil Invisible 0.70 of theirs), centred, no distortion."""
+    f = 0.6 * float(width)
+    return CameraIntrinsics(fx=f, fy=f, cx=width / 2.0, cy=height / 2.0, width=int(width), height=int(height),
+                            name=f"nominal pinhole {width}x{height} (focal 0.6 x width)")
+
+
+@dataclass(frozen=True, slots=True)
+class Geometry:
+    """The objects in force for the filter: ids, labels, boxes (x0, y0, x1, y1) in pixels and the
+    local scale (degrees per pixel, x and y) at each box's centre."""
+
+    ids: tuple[int, ...]
+    labels: tuple[str, ...]
+    boxes: tuple[tuple[float, float, float, float], ...]
+    scale: tuple[tuple[float, float], ...]
+
+
+@functools.lru_cache(maxsize=16)
+def _scale_grid(camera: CameraIntrinsics) -> tuple[float, float, int, int, np.ndarray, np.ndarray]:
+    """Degrees per pixel (x and y) on a grid of 65 × 49 points over the image, from the rays
+    through each point and points 4 px right and below it (one vectorised undistortion per
+    camera, cached): the local scale varies smoothly with the lens distortion, so bilinear
+    interpolation between grid points is within a fraction of a percent of the direct rays."""
+    nx, ny, h = 65, 49, 4.0
+    xs = np.linspace(0.0, float(camera.width), nx)
+    ys = np.linspace(0.0, float(camera.height), ny)
+    gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+    r0 = camera.pixel_to_ray(gx, gy)
+    rx = camera.pixel_to_ray(gx + h, gy)
+    ry = camera.pixel_to_ray(gx, gy + h)
+    kx = np.degrees(np.arccos(np.clip(np.sum(r0 * rx, axis=1), -1.0, 1.0))) / h
+    ky = np.degrees(np.arccos(np.clip(np.sum(r0 * ry, axis=1), -1.0, 1.0))) / h
+    return (float(xs[1] - xs[0]), float(ys[1] - ys[0]), nx, ny, kx.reshape(ny, nx), ky.reshape(ny, nx))
+
+
+def _interp(grid: np.ndarray, fx: float, fy: float) -> float:
+    nx, ny = grid.shape[1], grid.shape[0]
+    fx = min(max(fx, 0.0), nx - 1.0)
+    fy = min(max(fy, 0.0), ny - 1.0)
+    i, j = min(int(fx), nx - 2), min(int(fy), ny - 2)
+    ax, ay = fx - i, fy - j
+    top = grid[j, i] * (1 - ax) + grid[j, i + 1] * ax
+    bot = grid[j + 1, i] * (1 - ax) + grid[j + 1, i + 1] * ax
+    return float(top * (1 - ay) + bot * ay)
+
+
+def box_geometry(detections: Sequence[Detection], ids: Sequence[int], camera: CameraIntrinsics) -> Geometry:
+    """The :class:`Geometry` of ``detections`` (named by ``ids``) through ``camera``: the local
+    degrees per pixel at each box centre (interpolated on the camera's cached grid,
+    :func:`_scale_grid`), so that pixel offsets from the box convert to visual angle by one
+    multiplication per axis on the per-sample path."""
+    if not detections:
+        return Geometry((), (), (), ())
+    dx, dy, _, _, kx, ky = _scale_grid(camera)
+    scale = []
+    for d in detections:
+        cx, cy = d.center
+        scale.append((_interp(kx, cx / dx, cy / dy), _interp(ky, cx / dx, cy / dy)))
+    return Geometry(tuple(int(i) for i in ids), tuple(d.label for d in detections),
+                    tuple((d.x0, d.y0, d.x1, d.y1) for d in detections), tuple(scale))
+
+
+@dataclass(frozen=True, slots=True)
+class TraceStep:
+    """What the filter saw at one gaze sample (recorded for fitting and replay): time, gaze
+    pixels (None when the sample was not usable), the geometry in force and the EMD distance
+    per object (same order as ``geometry.ids``)."""
+
+    t: float
+    gaze: tuple[float, float] | None
+    geometry: Geometry
+    emd: tuple[float, ...]
+
+
+class GazeFilter:
+    """The filter itself, free of images and detectors: cues → evidence → sticky forward step.
+
+    :meth:`step` takes one :class:`TraceStep`; :class:`DecisionModel` feeds it live and
+    :func:`replay` feeds it recorded traces (so temporal parameters can be fitted without
+    recomputing saliency). ``posterior`` maps state → probability, state 0 = nothing is *not*
+    used as a key: nothing is :data:`None`.
+    """
+
+    def __init__(self, params: DecisionParams = DEFAULT_PARAMS, evidence: Evidence = DEFAULT_EVIDENCE) -> None:
+        self.params = params
+        self.evidence = evidence
+        self._w = tuple(float(w) for w in evidence.weights)
+        self._off = evidence.offset
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to "looking at nothing", no offset, no smoothed gaze."""
+        self.posterior: dict[int | None, float] = {None: 1.0}
+        self.offset_px = (0.0, 0.0)  # current recalibration offset (pixels, subtracted from gaze)
+        self.offset_deg = (0.0, 0.0)
+        self._t: float | None = None
+        self._smooth: tuple[float, float] | None = None
+        self._geom: Geometry | None = None
+        self._started = False
+        self.last_cues: dict[int, tuple[float, ...]] = {}
+
+    # ---------------------------------------------------------------------- per sample
+    def _adopt(self, geom: Geometry) -> None:
+        if geom is self._geom:
+            return
+        self._geom = geom
+        if not self._started:
+            if geom.ids:
+                self._started = True
+                u = 1.0 / (len(geom.ids) + 1)
+                self.posterior = {None: u, **{k: u for k in geom.ids}}
+            return
+        post = self.posterior
+        if set(geom.ids) != {k for k in post if k is not None}:
+            keep = {None: post.get(None, 0.0)}
+            gone = 0.0
+            for k, v in post.items():
+                if k is None:
+                    continue
+                if k in geom.ids:
+                    keep[k] = v
+                else:
+                    gone += v
+            keep[None] += gone  # what was looked at is gone: "nothing"
+            for k in geom.ids:
+                keep.setdefault(k, 0.0)
+            self.posterior = keep
+
+    def cues(self, gx: float, gy: float, sx: float, sy: float, geom: Geometry, emd: Sequence[float]) -> list[tuple[float, ...]]:
+        """The cue rows (:data:`CUE_NAMES`) of every object for the gaze (gx, gy) and the
+        smoothed gaze (sx, sy), both in pixels with the recalibration already applied."""
+        p = self.params
+        cap, ecap, tol = p.angle_cap, p.emd_cap, p.tolerance_deg
+        rows = []
+        for (x0, y0, x1, y1), (kx, ky), e in zip(geom.boxes, geom.scale, emd):
+            dx = x0 - gx if gx < x0 else (gx - x1 if gx > x1 else 0.0)
+            dy = y0 - gy if gy < y0 else (gy - y1 if gy > y1 else 0.0)
+            a_now = min(math.hypot(dx * kx, dy * ky), cap)
+            dx = x0 - sx if sx < x0 else (sx - x1 if sx > x1 else 0.0)
+            dy = y0 - sy if sy < y0 else (sy - y1 if sy > y1 else 0.0)
+            a_s = min(math.hypot(dx * kx, dy * ky), cap)
+            ee = e if e < ecap else ecap  # inf and NaN-free: inf < cap is False
+            rows.append((a_now, a_s, a_s - tol if a_s > tol else 0.0, ee))
+        return rows
+
+    def step(self, s: TraceStep) -> int | None:
+        """One gaze sample: transition over the time since the previous one, then (for a usable
+        sample) the evidence of every object. Returns the state of highest posterior."""
+        p = self.params
+        self._adopt(s.geometry)
+        post = self.posterior
+        dt = 0.0 if self._t is None else min(max(s.t - self._t, 0.0), p.max_dt)
+        self._t = s.t if self._t is None else max(self._t, s.t)
+        m = len(post)
+        if dt > 0.0:
+            eps = -math.expm1(-p.switch_rate * dt)
+            share = eps / m
+            for k in post:
+                post[k] = (1.0 - eps) * post[k] + share
+        if s.gaze is not None and s.geometry.ids:
+            gx = s.gaze[0] - self.offset_px[0]
+            gy = s.gaze[1] - self.offset_px[1]
+            if self._smooth is None:
+                sx, sy = gx, gy
+            else:
+                a = -math.expm1(-dt / p.smooth_s) if dt > 0 else 0.0
+                sx = self._smooth[0] + a * (gx - self._smooth[0])
+                sy = self._smooth[1] + a * (gy - self._smooth[1])
+            self._smooth = (sx, sy)
+            rows = self.cues(gx, gy, sx, sy, s.geometry, s.emd)
+            w = self._w
+            weight = p.evidence_rate * (dt if dt > 0 else p.max_dt * 0.05)
+            cap = p.llr_cap
+            logs = {None: 0.0}
+            for k, r in zip(s.geometry.ids, rows):
+                llr = w[0] * r[0] + w[1] * r[1] + w[2] * r[2] + w[3] * r[3] + self._off
+                llr = cap if llr > cap else (-cap if llr < -cap else llr)
+                logs[k] = weight * llr
+            self.last_cues = dict(zip(s.geometry.ids, rows))
+            top = max(logs.values())
+            total = 0.0
+            for k in post:
+                v = post[k] * math.exp(logs[k] - top)
+                post[k] = v
+                total += v
+            if total > 0.0:
+                for k in post:
+                    post[k] /= total
+            else:  # pragma: no cover - exp underflow on every state
+                for k in post:
+                    post[k] = 1.0 / m
+            if p.recalibrate_s > 0.0 and dt > 0.0:
+                self._recalibrate(sx, sy, dt)
+        else:
+            self.last_cues = {}
+        return max(post, key=post.__getitem__)  # type: ignore[arg-type]
+
+    def _recalibrate(self, sx: float, sy: float, dt: float) -> None:
+        p = self.params
+        geom = self._geom
+        assert geom is not None
+        best = max(self.posterior, key=self.posterior.__getitem__)
+        if best is None or self.posterior[best] < p.recal_confidence:
+            return
+        j = geom.ids.index(best)
+        x0, y0, x1, y1 = geom.boxes[j]
+        kx, ky = geom.scale[j]
+        mx, my = p.recal_margin * (x1 - x0) / 2.0, p.recal_margin * (y1 - y0) / 2.0
+        tx = min(max(sx, x0 + mx), x1 - mx)
+        ty = min(max(sy, y0 + my), y1 - my)
+        # The residual is measured on the corrected gaze: add it to the offset, low-passed.
+        a = -math.expm1(-dt / p.recalibrate_s)
+        ox = self.offset_deg[0] + a * (sx - tx) * kx
+        oy = self.offset_deg[1] + a * (sy - ty) * ky
+        mag = math.hypot(ox, oy)
+        if mag > p.recal_max_deg:
+            ox, oy = ox * p.recal_max_deg / mag, oy * p.recal_max_deg / mag
+        self.offset_deg = (ox, oy)
+        self.offset_px = (ox / kx, oy / ky)
+
+
+def replay(trace: Iterable[TraceStep], params: DecisionParams = DEFAULT_PARAMS,
+           evidence: Evidence = DEFAULT_EVIDENCE) -> list[int | None]:
+    """The decisions a fresh filter with ``params`` and ``evidence`` takes on a recorded trace."""
+    f = GazeFilter(params, evidence)
+    return [f.step(s) for s in trace]
+
+
+def fit_evidence(cues: np.ndarray, positive: np.ndarray, source: str = "", C: float = 1.0,
+                 sample_weight: np.ndarray | None = None, use: Sequence[str] | None = None) -> Evidence:
+    """Fit :class:`Evidence` to cue rows (N, len(CUE_NAMES)) and whether each (object, sample)
+    pair was the labelled target (scikit-learn's LogisticRegression, L2 with strength ``1/C``
+    on standardised cues; the weights are mapped back to the cues' own units). ``sample_weight``
+    balances data sets of different sizes; the base rate is the weighted one. ``use`` names the
+    cues to fit (the others get weight 0: ablations); default all."""
+    from sklearn.linear_model import LogisticRegression
+
+    X = np.asarray(cues, dtype=np.float64)
+    y = np.asarray(positive, dtype=bool)
+    if X.ndim != 2 or X.shape[1] != len(CUE_NAMES) or X.shape[0] != y.shape[0]:
+        raise ValueError(f"cues must be (N, {len(CUE_NAMES)}) with one label per row, got {X.shape} and {y.shape}")
+    if y.all() or not y.any():
+        raise ValueError("need both positive and negative (object, sample) pairs")
+    cols = [i for i, n in enumerate(CUE_NAMES) if use is None or n in use]
+    if not cols:
+        raise ValueError(f"use names none of the cues {CUE_NAMES}")
+    Xc = X[:, cols]
+    mu, sd = Xc.mean(axis=0), Xc.std(axis=0)
+    sd = np.where(sd > 0, sd, 1.0)
+    sw = np.ones(len(y)) if sample_weight is None else np.asarray(sample_weight, dtype=np.float64)
+    lr = LogisticRegression(C=C, max_iter=1000).fit((Xc - mu) / sd, y, sample_weight=sw)
+    w = np.zeros(len(CUE_NAMES))
+    w[cols] = lr.coef_[0] / sd
+    b = float(lr.intercept_[0] - np.sum(lr.coef_[0] * mu / sd))
+    return Evidence(tuple(float(v) for v in w), b, float(np.sum(sw * y) / np.sum(sw)), source)
+
+
+class DecisionModel:
+    """The decision model as a pipeline :class:`~gazeintent.method.pipeline.Classifier` (see the module
+    docstring for the model).
+
+    Parameters
+    ----------
+    camera:
+        intrinsics of the world camera the gaze pixels and boxes refer to (the angles need
+        them); None: :func:`nominal_camera` of the first frame's size (or 1280×720 before any
+        frame).
+    params, evidence:
+        the filter's parameters and the calibrated evidence (defaults: the fitted ones).
+    emd:
+        the GazeEMD whose distances are the EMD cue (default: ``GazeEMD(seed=seed)``, the
+        paper's radial EMD with its tuned l, k and bin width; its threshold is not used).
+    seed:
+        seeds the default GazeEMD's hypothetic-gaze sampling.
+    emd_interval_s:
+        s. The EMD cue is recomputed at most this often (a new frame or new objects always
+        recompute it); samples in between join GazeEMD's window only. 0.01 s: every second
+        sample at 200 Hz, every sample at ≤ 100 Hz — the 40-sample window changes by a few
+        samples in that time, and the per-sample cost stays within its 50 µs budget.
+
+    ``record``: set to a list to have every sample's :class:`TraceStep` appended (for
+    :func:`replay` and fitting).
+    """
+
+    method = "model"
+
+    def __init__(self, camera: CameraIntrinsics | None = None, params: DecisionParams | None = None,
+                 evidence: Evidence | None = None, emd: Any = None, seed: int = 0,
+                 emd_interval_s: float = 0.01) -> None:
+        from gazeintent.method.intent import GazeEMD
+
+        self.camera = camera
+        self.filter = GazeFilter(params or DEFAULT_PARAMS, evidence or DEFAULT_EVIDENCE)
+        self.emd = emd if emd is not None else GazeEMD(seed=seed)
+        self.record: list[TraceStep] | None = None
+        self._dets: list[Detection] = []
+        self._ids: list[int] = []
+        self._geom = Geometry((), (), (), ())
+        self._labels: dict[int, str] = {}
+        self._last_t = -math.inf
+        self._blink = False
+        if not (math.isfinite(emd_interval_s) and emd_interval_s >= 0):
+            raise ValueError(f"emd_interval_s must be ≥ 0, got {emd_interval_s!r}")
+        self.emd_interval_s = float(emd_interval_s)
+        self._emd_last: tuple[float, ...] | None = None
+        self._emd_geom: Geometry | None = None  # the objects _emd_last is for
+        if camera is not None:
+            _scale_grid(camera)  # built once per camera (~0.1 s), here rather than on the gaze path
+        self._emd_t = -math.inf
+
+    @property
+    def params(self) -> DecisionParams:
+        """The filter's parameters."""
+        return self.filter.params
+
+    @property
+    def dropped(self) -> dict[str, int]:
+        """Gaze samples the inner GazeEMD's window dropped so far, by reason (nan,
+        low_confidence, blink, out_of_order) — the same samples the filter takes no evidence from."""
+        return self.emd.dropped
+
+    @property
+    def posterior(self) -> dict[int | None, float]:
+        """Current posterior per track id (None = nothing)."""
+        return dict(self.filter.posterior)
+
+    def _camera_for(self, frame: Frame | np.ndarray | None) -> CameraIntrinsics:
+        if self.camera is None:
+            img = frame.image if isinstance(frame, Frame) else frame
+            if img is not None:
+                self.camera = nominal_camera(img.shape[1], img.shape[0])
+            else:
+                return nominal_camera(1280, 720)
+        return self.camera
+
+    def prepare(self, frame: Frame | np.ndarray, detections: Sequence[Detection]) -> None:
+        """The per-frame saliency work of the inner GazeEMD (the pipeline's worker calls it); the
+        first call also builds the camera's degrees-per-pixel grid off the gaze path."""
+        _scale_grid(self._camera_for(frame))
+        self.emd.prepare(frame, detections)
+
+    def update(self, frame: Frame | np.ndarray | None, detections: Sequence[Detection] | None,
+               gaze: Iterable[GazeSample], *, eye_events: Iterable[EyeEvent] | None = None) -> Decision:
+        """Feed what arrived since the last call (the pipeline's Classifier surface): ``frame``
+        the image the boxes refer to or None, ``detections`` the objects in force (None: the
+        previous call's), ``gaze`` the new samples oldest first, ``eye_events`` blink onsets and
+        offsets (samples inside a blink are no evidence). Returns the decision at the newest
+        sample; ``distances`` are 1 − posterior per track id."""
+        samples = list(gaze)
+        events = list(eye_events) if eye_events is not None else None
+        if detections is not None:
+            self._dets = list(detections)
+            self._ids = [d.track_id if d.track_id is not None else i for i, d in enumerate(self._dets)]
+            if len(set(self._ids)) != len(self._ids):
+                raise ValueError(f"duplicate track ids in detections: {self._ids}")
+            self._geom = box_geometry(self._dets, self._ids, self._camera_for(frame))
+            self._labels = dict(zip(self._ids, (d.label for d in self._dets)))
+        elif frame is not None:
+            self._camera_for(frame)
+        if events:
+            for ev in events:
+                if ev.kind == EyeEventKind.BLINK_ONSET:
+                    self._blink = True
+                elif ev.kind == EyeEventKind.BLINK_OFFSET:
+                    self._blink = False
+        # The inner GazeEMD sees every sample (its window drops the unusable ones itself); the
+        # objects and frame go to it with the first sample only.
+        first = True
+        geom = self._geom
+        target: int | None = None
+        if not samples:
+            d = self.emd.update(frame, detections, [], eye_events=events)
+            return self._decision(d.timestamp)
+        for g in samples:
+            changed = first and (frame is not None or detections is not None)
+            if (changed or self._emd_last is None or self._emd_geom is not geom
+                    or not (0.0 <= g.timestamp - self._emd_t < self.emd_interval_s)):
+                d = self.emd.update(frame if first else None, detections if first else None, [g],
+                                    eye_events=events if first else None)
+                emd = tuple(d.distances.get(k, math.inf) for k in geom.ids)
+                self._emd_last, self._emd_geom = emd, geom
+                if math.isfinite(g.timestamp):
+                    self._emd_t = g.timestamp
+            else:
+                # The 40-sample window moves little in one sample: the sample joins the window
+                # and the EMD cue keeps its last value until ``emd_interval_s`` has passed.
+                if first and events:
+                    self.emd.window.add_eye_events(events)
+                self.emd.window.push([g])
+                emd = self._emd_last
+            first = False
+            ok = (math.isfinite(g.x) and math.isfinite(g.y) and g.confidence >= self.filter.params.min_confidence
+                  and not self._blink and g.timestamp >= self._last_t)
+            if math.isfinite(g.timestamp) and g.timestamp > self._last_t:
+                self._last_t = g.timestamp
+            step = TraceStep(self._last_t, (g.x, g.y) if ok else None, geom, emd)
+            if self.record is not None:
+                self.record.append(step)
+            target = self.filter.step(step)
+        return self._decision(self._last_t, target)
+
+    def _decision(self, t: float, target: int | None = None) -> Decision:
+        post = self.filter.posterior
+        if target is None:
+            target = max(post, key=post.__getitem__) if post else None  # type: ignore[arg-type]
+        dist = {k: 1.0 - post.get(k, 0.0) for k in self._geom.ids}
+        return Decision(timestamp=t, target=target, distances=dist, method=self.method,
+                        label=self._labels.get(target) if target is not None else None)
+
+    def with_params(self, **changes: Any) -> DecisionModel:
+        """A fresh model with some parameters changed (same camera, evidence and EMD settings)."""
+        from gazeintent.method.intent import GazeEMD
+
+        return DecisionModel(self.camera, replace(self.filter.params, **changes), self.filter.evidence,
+                             GazeEMD(config=self.emd.config), emd_interval_s=self.emd_interval_s)
+
+
+def default_classifier(camera: CameraIntrinsics | None = None, seed: int = 0) -> Any:
+    """The classifier ``gazeintent run`` and the demo use: the method that measured best on
+    both the real clips and the simulator (docs/evaluation.md, "Decision model") — the decision
+    model with its fitted defaults. ``camera``: the world camera's intrinsics (None: a nominal
+    pinhole of the frame size, :func:`nominal_camera`)."""
+    return DecisionModel(camera, seed=seed)
