@@ -89,7 +89,7 @@ def test_sim_pipeline_selects_the_looked_at_objects(tmp_path: Path) -> None:
     assert [s.track_id for s in res.selections] == [s.track_id for s in loop.selections]
     import argparse
 
-    from gazeintent.adapters.recording import add_arguments, main as replay_main
+    from gazeintent.apps.replay import add_arguments, main as replay_main
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)

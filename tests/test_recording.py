@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from gazeintent.adapters.sources.standin import card_image
-from gazeintent.adapters.recording import (BagReader, BagWriter, Detections, H264Decoder, TOPICS, add_arguments,
-                                  main as replay_main, make_typestore, replay_bag)
+from gazeintent.adapters.recording import BagReader, BagWriter, Detections, H264Decoder, TOPICS, make_typestore, replay_bag
+from gazeintent.apps.replay import add_arguments, main as replay_main
 from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
 pytestmark = pytest.mark.timeout(120)
@@ -265,7 +265,7 @@ def test_run_options_reach_the_writer() -> None:
     import argparse
 
     from gazeintent.apps.live import add_arguments as run_arguments
-    from gazeintent.adapters.recording import bag_writer_options
+    from gazeintent.apps.live import bag_writer_options
 
     parser = argparse.ArgumentParser()
     run_arguments(parser)
