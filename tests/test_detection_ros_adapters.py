@@ -14,13 +14,13 @@ from gazeintent.adapters.detection import (
     from_detector_message,
     from_yolo_detection_array,
 )
-from gazeintent.adapters.ros_messages import MSG_DEFS, detector_typestore
+from gazeintent.adapters.ros_messages import MESSAGE_DEFINITIONS, typestore
 from gazeintent.method.types import Detection
 
 
 @pytest.fixture(scope="module")
 def ts():  # noqa: ANN201
-    return detector_typestore()
+    return typestore()
 
 
 def _roundtrip(ts, msg, typename: str):  # noqa: ANN001, ANN202
@@ -35,7 +35,7 @@ def _header(ts, sec: int = 12, frame: str = "world_camera"):  # noqa: ANN001, AN
 
 
 def test_all_definitions_register(ts) -> None:  # noqa: ANN001
-    for name in MSG_DEFS:
+    for name in MESSAGE_DEFINITIONS:
         assert name in ts.types
 
 

@@ -1,8 +1,6 @@
 """Session bags (rosbag2 MCAP): round trip (H.264 and JPEG frames), Foxglove annotations, crash
 safety, the replay command and its annotated video."""
 
-# No ``from __future__ import annotations``: the cyclonedds structs below need real annotations.
-
 import math
 import os
 import signal
@@ -15,7 +13,8 @@ import numpy as np
 import pytest
 
 from gazeintent.adapters.sources.standin import card_image
-from gazeintent.adapters.recording import BagReader, BagWriter, Detections, H264Decoder, TOPICS, make_typestore, replay_bag
+from gazeintent.adapters.recording import BagReader, BagWriter, Detections, H264Decoder, TOPICS, replay_bag
+from gazeintent.adapters.ros_messages import from_rosbags, typestore
 from gazeintent.apps.replay import add_arguments, main as replay_main
 from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
@@ -213,7 +212,7 @@ def test_h264_every_split_starts_with_a_keyframe_and_decodes_alone(tmp_path: Pat
                 w.flush()
     splits = sorted(bag.glob("*.mcap"))
     assert len(splits) == 5
-    store = make_typestore()
+    store = typestore()
     seen = 0
     for split in splits:
         with Reader(split) as r:  # one MCAP file on its own, without the others or metadata.yaml
@@ -277,96 +276,6 @@ def test_run_options_reach_the_writer() -> None:
 
 
 # -- Foxglove image annotations ------------------------------------------------------------
-# The foxglove_msgs definitions written out a second time, as cyclonedds structs (an independent
-# CDR implementation), field by field from github.com/foxglove/schemas ros2/*.msg.
-
-from dataclasses import dataclass, field  # noqa: E402
-
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.idl import types as t  # noqa: E402
-
-from gazeintent.adapters.robot.messages import Time  # noqa: E402
-
-
-@dataclass
-class Point2(IdlStruct, typename="foxglove_msgs.msg.dds_.Point2_"):
-    x: t.float64 = 0.0
-    y: t.float64 = 0.0
-
-
-@dataclass
-class Color(IdlStruct, typename="foxglove_msgs.msg.dds_.Color_"):
-    r: t.float64 = 0.0
-    g: t.float64 = 0.0
-    b: t.float64 = 0.0
-    a: t.float64 = 0.0
-
-
-@dataclass
-class CircleAnnotation(IdlStruct, typename="foxglove_msgs.msg.dds_.CircleAnnotation_"):
-    timestamp: Time = field(default_factory=Time)
-    position: Point2 = field(default_factory=Point2)
-    diameter: t.float64 = 0.0
-    thickness: t.float64 = 0.0
-    fill_color: Color = field(default_factory=Color)
-    outline_color: Color = field(default_factory=Color)
-
-
-@dataclass
-class PointsAnnotation(IdlStruct, typename="foxglove_msgs.msg.dds_.PointsAnnotation_"):
-    timestamp: Time = field(default_factory=Time)
-    type: t.uint8 = 0
-    points: t.sequence[Point2] = field(default_factory=list)
-    outline_color: Color = field(default_factory=Color)
-    outline_colors: t.sequence[Color] = field(default_factory=list)
-    fill_color: Color = field(default_factory=Color)
-    thickness: t.float64 = 0.0
-
-
-@dataclass
-class TextAnnotation(IdlStruct, typename="foxglove_msgs.msg.dds_.TextAnnotation_"):
-    timestamp: Time = field(default_factory=Time)
-    position: Point2 = field(default_factory=Point2)
-    text: str = ""
-    font_size: t.float64 = 0.0
-    text_color: Color = field(default_factory=Color)
-    background_color: Color = field(default_factory=Color)
-
-
-@dataclass
-class ImageAnnotations(IdlStruct, typename="foxglove_msgs.msg.dds_.ImageAnnotations_"):
-    circles: t.sequence[CircleAnnotation] = field(default_factory=list)
-    points: t.sequence[PointsAnnotation] = field(default_factory=list)
-    texts: t.sequence[TextAnnotation] = field(default_factory=list)
-
-
-@dataclass
-class CompressedVideo(IdlStruct, typename="foxglove_msgs.msg.dds_.CompressedVideo_"):
-    timestamp: Time = field(default_factory=Time)
-    frame_id: str = ""
-    data: t.sequence[t.uint8] = field(default_factory=list)
-    format: str = ""
-
-
-def _c(m: object) -> Color:
-    return Color(m.r, m.g, m.b, m.a)  # type: ignore[attr-defined]
-
-
-def _time(m: object) -> Time:
-    return Time(m.sec, m.nanosec)  # type: ignore[attr-defined]
-
-
-def _idl(m: object) -> ImageAnnotations:
-    """The rosbags ImageAnnotations message rebuilt as the cyclonedds struct."""
-    return ImageAnnotations(
-        circles=[CircleAnnotation(_time(c.timestamp), Point2(c.position.x, c.position.y), c.diameter, c.thickness,
-                                  _c(c.fill_color), _c(c.outline_color)) for c in m.circles],  # type: ignore[attr-defined]
-        points=[PointsAnnotation(_time(p.timestamp), p.type, [Point2(q.x, q.y) for q in p.points], _c(p.outline_color),
-                                 [_c(k) for k in p.outline_colors], _c(p.fill_color), p.thickness)
-                for p in m.points],  # type: ignore[attr-defined]
-        texts=[TextAnnotation(_time(x.timestamp), Point2(x.position.x, x.position.y), x.text, x.font_size,
-                              _c(x.text_color), _c(x.background_color)) for x in m.texts])  # type: ignore[attr-defined]
-
 
 def test_foxglove_annotations_bytes_round_trip_and_content(tmp_path: Path) -> None:
     from rosbags.rosbag2 import Reader
@@ -385,18 +294,19 @@ def test_foxglove_annotations_bytes_round_trip_and_content(tmp_path: Path) -> No
                 w.write(Selection(ts, 7, "cup", 0.9, ts - 0.6, ts - 0.05))
         frame_t = t0 + 59 * 0.005
         w.write(Frame(frame_t, 3, card_image(320, 240, 3)))
-    store = make_typestore()
+    store = typestore()
     with Reader(bag) as r:
         raws = {c.topic: (c, raw) for c, _, raw in r.messages()}
     conn, raw = raws[TOPICS["annotations"][0]]
     assert conn.msgtype == "foxglove_msgs/msg/ImageAnnotations"
     m = store.deserialize_cdr(raw, conn.msgtype)
-    # the bytes are what an independent CDR implementation makes of the same values, and round-trip
-    assert bytes(raw) == _idl(m).serialize()
+    # the bytes are what an independent CDR implementation (cyclonedds, in the struct made from the
+    # same definition) makes of the same values, and round-trip
+    assert bytes(raw) == from_rosbags(m).serialize()
     assert bytes(store.serialize_cdr(m, conn.msgtype)) == bytes(raw)
     vconn, vraw = raws[TOPICS["video"][0]]
     v = store.deserialize_cdr(vraw, vconn.msgtype)
-    assert bytes(vraw) == CompressedVideo(_time(v.timestamp), v.frame_id, list(bytes(v.data)), v.format).serialize()
+    assert bytes(vraw) == from_rosbags(v).serialize()
     # Foxglove pairs annotations with the image of the same time stamp
     stamps = {(a.timestamp.sec, a.timestamp.nanosec) for a in [*m.circles, *m.points, *m.texts]}
     assert stamps == {(v.timestamp.sec, v.timestamp.nanosec)}

@@ -24,12 +24,12 @@ from typing import Any
 
 import pytest
 from cyclonedds.domain import DomainParticipant
-from rosbags.typesys import Stores
 
 from gazeintent.adapters.robot import PickExecutor, PickStatus, UR_JOINT_NAMES, make_link, parse_pick_config, use_loopback
 from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.executor import build_trajectory
 from gazeintent.adapters.robot.link import RobotLink
+from gazeintent.adapters.ros_messages import typestore
 from gazeintent.apps.probe import RawCapture
 from gazeintent.apps.robot_sim import plan
 from gazeintent.method.types import Decision, Selection
@@ -202,7 +202,7 @@ def test_pick_completes_and_the_robot_gets_the_right_trajectory(sim: Sim, link: 
     wire = capture.samples[0][1]
     expected = build_trajectory(cfg.joint_names, cfg.objects["cup"].approach)
     assert m.JointTrajectory.deserialize(wire) == expected
-    ts = m.rosbags_typestore(Stores.ROS2_HUMBLE)
+    ts = typestore()
     theirs = bytes(ts.serialize_cdr(m.to_rosbags(expected, ts), "trajectory_msgs/msg/JointTrajectory"))
     assert wire[: len(theirs)] == theirs and not wire[len(theirs):].strip(b"\x00")
 

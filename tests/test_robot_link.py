@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import logging
 import math
 import os
 
@@ -108,13 +109,12 @@ def test_decision_payload_maps_inf_to_null() -> None:
 
 
 def test_subscribe_detections_delivers_messages_over_dds() -> None:
-    """A detector's Detection2DArray on a DDS topic reaches the callback (converted when possible)."""
+    """A detector's Detection2DArray on a DDS topic reaches the callback, converted to detections."""
     import random
     import threading
 
     from gazeintent.adapters.robot import messages as m
     from gazeintent.adapters.robot.dds_link import DdsNode
-    from gazeintent.adapters.robot.link import detection_converter
 
     domain = random.randint(50, 200)
     link = make_link("dds", domain_id=domain)
@@ -143,12 +143,22 @@ def test_subscribe_detections_delivers_messages_over_dds() -> None:
         assert got, "no Detection2DArray arrived"
         received, detections = got[0]
         assert received == msg
-        if detection_converter() is None:
-            assert detections is None
-        else:
-            assert detections is not None and len(detections) == 1
-            d = detections[0]
-            assert d.label == "cup" and (d.x0, d.y0, d.x1, d.y1) == (80.0, 50.0, 120.0, 70.0)
+        assert isinstance(detections, list) and len(detections) == 1
+        d = detections[0]
+        assert d.label == "cup" and (d.x0, d.y0, d.x1, d.y1) == (80.0, 50.0, 120.0, 70.0)
     finally:
         detector.close()
         link.close()
+
+
+def test_a_message_that_is_no_detection_array_reaches_the_callback_unconverted(caplog: pytest.LogCaptureFixture) -> None:
+    from gazeintent.adapters.robot import messages as m
+    from gazeintent.adapters.robot.link import detections_callback
+
+    got: list[tuple[object, object]] = []
+    on_message = detections_callback(lambda msg, dets: got.append((msg, dets)))
+    wrong = m.String("not a Detection2DArray")
+    with caplog.at_level(logging.WARNING):
+        on_message(wrong)
+    assert got == [(wrong, None)]
+    assert "could not convert Detection2DArray" in caplog.text

@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 from rosbags.typesys import Stores
 
+from gazeintent.adapters import ros_messages
 from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.link import use_loopback
 
@@ -24,8 +25,8 @@ STORES = [Stores.ROS2_HUMBLE, Stores.ROS2_JAZZY]
 
 
 def typestore(store: Stores) -> Any:
-    """A rosbags typestore with vision_msgs 4.x registered (rosbags does not ship it)."""
-    return m.rosbags_typestore(store)
+    """gazeintent's typestore for that distribution (vision_msgs 4.x registered: rosbags does not ship it)."""
+    return ros_messages.typestore(store.name)
 
 
 def to_rosbags(sample: Any, ts: Any) -> Any:
@@ -37,7 +38,7 @@ def rosbags_bytes(sample: Any, store: Stores) -> bytes:
     return bytes(ts.serialize_cdr(to_rosbags(sample, ts), m.ros_type_name(type(sample))))
 
 
-def stamp() -> m.Time:
+def stamp() -> m.Message:
     return m.Time(1_765_000_000, 123_456_789)
 
 

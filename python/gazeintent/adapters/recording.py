@@ -17,9 +17,9 @@ What a bag holds (topic: message type — content):
   (a restarted Pupil Capture: later timestamps are re-based)
 
 Frames use standard types so Foxglove (and, for JPEG, ``rqt_image_view``) shows them; the rest
-are small ``gazeintent_msgs`` types and the ``foxglove_msgs`` types (definitions below, embedded
-in the MCAP schemas by rosbags, so ``ros2 bag info``/Foxglove can decode them without our
-package). Times inside messages are float64 seconds on the eye tracker's clock, exactly as the
+are small ``gazeintent_msgs`` types and the ``foxglove_msgs`` types (defined with every other
+message in :mod:`gazeintent.adapters.ros_messages`; rosbags embeds them in the MCAP schemas, so
+``ros2 bag info``/Foxglove can decode them without our package). Times inside messages are float64 seconds on the eye tracker's clock, exactly as the
 items carry them; the bag's log time is the wall clock at writing (strictly increasing, so a
 replay reproduces the write order).
 
@@ -52,125 +52,11 @@ from typing import Any, Literal, Union
 import numpy as np
 import yaml
 
+from gazeintent.adapters.ros_messages import typestore
 from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
 __all__ = ["Detections", "SourceEvent", "BagWriter", "BagReader", "H264Encoder", "H264Decoder", "overlay_to_annotations",
-           "replay_bag", "rerun", "RerunResult", "TOPICS", "MSG_DEFS", "FOXGLOVE_MSG_DEFS", "make_typestore",
-           "annotated_video"]
-
-MSG_DEFS: dict[str, str] = {
-    "gazeintent_msgs/msg/GazeSample": """\
-# One gaze estimate in world-frame pixels (origin top-left).
-float64 timestamp  # s, eye-tracker clock
-float64 x
-float64 y
-float64 confidence
-""",
-    "gazeintent_msgs/msg/EyeEvent": """\
-float64 timestamp  # s, eye-tracker clock
-string kind        # blink_onset | blink_offset | aperture
-float64 value      # confidence, or eyelid aperture in mm
-""",
-    "gazeintent_msgs/msg/FrameIndex": """\
-float64 timestamp  # s, eye-tracker clock (exact; the image header stamp is rounded to ns)
-int64 index
-""",
-    "gazeintent_msgs/msg/Detection": """\
-float64 x0
-float64 y0
-float64 x1
-float64 y1
-string label
-float64 score
-int32 class_id
-int64 track_id     # -1: not tracked
-""",
-    "gazeintent_msgs/msg/DetectionArray": """\
-float64 timestamp
-int64 frame_index
-gazeintent_msgs/Detection[] detections
-""",
-    "gazeintent_msgs/msg/Decision": """\
-float64 timestamp
-bool has_target
-int64 target       # track id, valid when has_target
-int64[] track_ids
-float64[] distances
-string method
-bool has_label
-string label
-""",
-    "gazeintent_msgs/msg/Selection": """\
-float64 timestamp
-int64 track_id
-string label
-float64 confidence
-float64 closure_start
-float64 closure_end
-""",
-    "gazeintent_msgs/msg/SourceEvent": """# Something the eye-tracker source reported: an outage that ended, or a new clock epoch (the
-# tracker's clock went back, e.g. a restarted Pupil Capture; later timestamps are re-based).
-float64 timestamp  # s, on the delivered (re-based) timeline
-string kind        # outage | clock_epoch
-string detail
-""",
-}
-
-# foxglove_msgs (github.com/foxglove/schemas, ros2/*.msg): the types Foxglove's Image panel
-# decodes and draws. Field names, types and order are the interface; comments are ours.
-FOXGLOVE_MSG_DEFS: dict[str, str] = {
-    "foxglove_msgs/msg/Point2": """\
-float64 x  # px, origin at the top-left corner of the top-left pixel
-float64 y
-""",
-    "foxglove_msgs/msg/Color": """\
-float64 r  # 0..1
-float64 g
-float64 b
-float64 a
-""",
-    "foxglove_msgs/msg/CircleAnnotation": """\
-builtin_interfaces/Time timestamp
-foxglove_msgs/Point2 position
-float64 diameter
-float64 thickness
-foxglove_msgs/Color fill_color
-foxglove_msgs/Color outline_color
-""",
-    "foxglove_msgs/msg/PointsAnnotation": """\
-builtin_interfaces/Time timestamp
-uint8 UNKNOWN=0
-uint8 POINTS=1
-uint8 LINE_LOOP=2
-uint8 LINE_STRIP=3
-uint8 LINE_LIST=4
-uint8 type
-foxglove_msgs/Point2[] points
-foxglove_msgs/Color outline_color
-foxglove_msgs/Color[] outline_colors
-foxglove_msgs/Color fill_color
-float64 thickness
-""",
-    "foxglove_msgs/msg/TextAnnotation": """\
-builtin_interfaces/Time timestamp
-foxglove_msgs/Point2 position  # bottom-left of the text
-string text
-float64 font_size
-foxglove_msgs/Color text_color
-foxglove_msgs/Color background_color
-""",
-    "foxglove_msgs/msg/ImageAnnotations": """\
-foxglove_msgs/CircleAnnotation[] circles
-foxglove_msgs/PointsAnnotation[] points
-foxglove_msgs/TextAnnotation[] texts
-""",
-    "foxglove_msgs/msg/CompressedVideo": """\
-builtin_interfaces/Time timestamp
-string frame_id
-uint8[] data    # h264: Annex B, one access unit (frame); keyframes carry SPS and PPS
-string format   # h264 | h265 | vp9 | av1
-""",
-}
+           "replay_bag", "rerun", "RerunResult", "TOPICS", "annotated_video"]
 
 TOPICS: dict[str, tuple[str, str]] = {
     "gaze": ("/gazeintent/gaze", "gazeintent_msgs/msg/GazeSample"),
@@ -209,18 +95,6 @@ class SourceEvent:
 
 
 BagItem = Union[GazeSample, EyeEvent, Frame, Detections, Decision, Selection, SourceEvent]
-
-
-def make_typestore() -> Any:
-    """A ROS 2 (Humble) rosbags typestore with the ``gazeintent_msgs`` types registered."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    types: dict[str, Any] = {}
-    for name, text in (MSG_DEFS | FOXGLOVE_MSG_DEFS).items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
 
 
 def _stamp(store: Any, t: float) -> Any:
@@ -372,7 +246,7 @@ class BagWriter:
         self.annotations = annotations
         self.trail_s = trail_s
         self.skipped_frames = 0  # frames left out by frame_rate
-        self._store = make_typestore()
+        self._store = typestore()
         self._lock = threading.RLock()
         self._writer: Any = None
         self._encoder: H264Encoder | None = None
@@ -635,7 +509,7 @@ class BagReader:
             raise FileNotFoundError(f"{self.path}: not a rosbag2 bag, no metadata.yaml{hint}")
         self.frames = frames
         self.decode = decode
-        self._store = make_typestore()
+        self._store = typestore()
 
     def topics(self) -> dict[str, int]:
         """Message count per topic."""
@@ -663,7 +537,7 @@ class BagReader:
                     continue  # a topic someone else added to the bag, or derived data
                 if key in ("frame", "video") and not self.frames:
                     continue
-                m = self._store.deserialize_cdr(raw, conn.msgtype)
+                m: Any = self._store.deserialize_cdr(raw, conn.msgtype)  # fields by the msgtype read
                 if key == "gaze":
                     yield GazeSample(m.timestamp, m.x, m.y, m.confidence)
                 elif key == "eye":

@@ -56,7 +56,7 @@ class ActiveTrajectory:
         return pos, vel
 
 
-def plan(msg: m.JointTrajectory, joint_names: tuple[str, ...], current: tuple[float, ...], now: float) -> ActiveTrajectory:
+def plan(msg: m.Message, joint_names: tuple[str, ...], current: tuple[float, ...], now: float) -> ActiveTrajectory:
     """Turn a JointTrajectory into an :class:`ActiveTrajectory`; ``ValueError`` if a controller would reject it."""
     unknown = [n for n in msg.joint_names if n not in joint_names]
     if unknown:
@@ -122,7 +122,7 @@ class RobotSim:
         self.node.subscribe(self.topics.trajectory, m.JointTrajectory, self._on_trajectory)
         self.node.subscribe(self.topics.gripper_command, m.Float64, self._on_gripper)
 
-    def _on_trajectory(self, msg: m.JointTrajectory) -> None:
+    def _on_trajectory(self, msg: m.Message) -> None:
         now = time.time()
         with self._lock:
             current = self._current(now)
@@ -151,7 +151,7 @@ class RobotSim:
             self._log.write(json.dumps(record) + "\n")
             self._log.flush()
 
-    def _on_gripper(self, msg: m.Float64) -> None:
+    def _on_gripper(self, msg: m.Message) -> None:
         if math.isfinite(msg.data):
             with self._lock:
                 self._gripper_target = float(msg.data)
@@ -162,7 +162,7 @@ class RobotSim:
         pos, _ = self._active.sample(now)
         return pos
 
-    def step(self, now: float, dt: float) -> m.JointState:
+    def step(self, now: float, dt: float) -> m.Message:
         """Advance the simulation to ``now`` and return the joint state to publish."""
         with self._lock:
             if self._active is not None:

@@ -165,7 +165,7 @@ def detections_to_detection2d_array(
 ) -> Any:
     """Build a ``vision_msgs/Detection2DArray`` from detections (the inverse adapter).
 
-    With a rosbags ``typestore`` (see :func:`gazeintent.adapters.ros_messages.detector_typestore`)
+    With a rosbags ``typestore`` (see :func:`gazeintent.adapters.ros_messages.typestore`)
     the result is a real message object ready for ``serialize_cdr``; without, a
     ``SimpleNamespace`` tree with the same attribute names. ``class_id`` carries the COCO id as
     a string (the label if the id is unknown); ``id`` the track id.

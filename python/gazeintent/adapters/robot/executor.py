@@ -83,7 +83,7 @@ class PickResult:
         return self.status in (PickStatus.COMPLETED, PickStatus.DRY_RUN)
 
 
-def build_trajectory(joint_names: Sequence[str], waypoints: Sequence[Waypoint], frame_id: str = "") -> m.JointTrajectory:
+def build_trajectory(joint_names: Sequence[str], waypoints: Sequence[Waypoint], frame_id: str = "") -> m.Message:
     """A JointTrajectory with positions only; a zero header stamp means "start on receipt" (ROS JTC)."""
     return m.JointTrajectory(
         header=m.Header(stamp=m.Time(0, 0), frame_id=frame_id),
@@ -95,7 +95,7 @@ def build_trajectory(joint_names: Sequence[str], waypoints: Sequence[Waypoint], 
     )
 
 
-def hold_trajectory(joint_names: Sequence[str], positions: Sequence[float], settle_s: float = 0.1) -> m.JointTrajectory:
+def hold_trajectory(joint_names: Sequence[str], positions: Sequence[float], settle_s: float = 0.1) -> m.Message:
     """A one-point trajectory to the current position: makes a joint trajectory controller stop there."""
     return build_trajectory(joint_names, [Waypoint(tuple(positions), settle_s)])
 
@@ -144,7 +144,7 @@ class PickExecutor:
         link.subscribe_joint_states(self._on_joint_state)
 
     # --- joint state tracking ----------------------------------------------------------------
-    def _on_joint_state(self, msg: m.JointState) -> None:
+    def _on_joint_state(self, msg: m.Message) -> None:
         if len(msg.name) != len(msg.position):
             log.warning("ignoring JointState with %d names and %d positions", len(msg.name), len(msg.position))
             return

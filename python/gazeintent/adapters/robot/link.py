@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
+from gazeintent.adapters.detection.ros_adapters import from_detection2d_array
 from gazeintent.adapters.robot import messages as m
 from gazeintent.method.types import Decision, Detection, Selection
 
@@ -154,8 +155,8 @@ def selection_json(selection: Selection) -> str:
 
 def selection_detection(
     selection: Selection, detection: Detection | None = None, frame_id: str = "world_camera",
-    stamp: m.Time | None = None,
-) -> m.Detection2D:
+    stamp: m.Message | None = None,
+) -> m.Message:
     """The selection as vision_msgs/Detection2D: one hypothesis (label, confidence), ``id`` = track id.
 
     The box is the selected object's box when ``detection`` is given, else empty (size 0).
@@ -197,7 +198,7 @@ def decision_json(decision: Decision) -> str:
     )
 
 
-JointStateCallback = Callable[[m.JointState], None]
+JointStateCallback = Callable[[m.Message], None]  # a sensor_msgs/JointState
 DetectionCallback = Callable[[Any, list[Detection] | None], None]
 FloatCallback = Callable[[float], None]
 
@@ -221,8 +222,8 @@ class RobotLink(abc.ABC):
     def _publish(self, topic: str, sample: Any) -> None:
         """Send one message (a ``gazeintent.adapters.robot.messages`` IdlStruct) on ``topic``."""
 
-    def publish_trajectory(self, trajectory: m.JointTrajectory) -> None:
-        """Send a trajectory to the joint trajectory controller topic."""
+    def publish_trajectory(self, trajectory: m.Message) -> None:
+        """Send a trajectory (trajectory_msgs/JointTrajectory) to the joint trajectory controller topic."""
         self._publish(self.topics.trajectory, trajectory)
 
     def publish_gripper(self, value: float) -> None:
@@ -252,7 +253,8 @@ class RobotLink(abc.ABC):
         """Call ``callback(msg, detections)`` for every vision_msgs/Detection2DArray on ``topic``.
 
         ``detections`` is the message converted to :class:`gazeintent.method.types.Detection` by
-        ``gazeintent.adapters.detection.ros_adapters`` when that module is available, else None.
+        :func:`gazeintent.adapters.detection.ros_adapters.from_detection2d_array` (None when it
+        cannot be converted).
         """
 
     # status -------------------------------------------------------------------------------------
@@ -281,32 +283,19 @@ class RobotLink(abc.ABC):
         self.close()
 
 
-def detection_converter() -> Callable[[Any], list[Detection]] | None:
-    """The Detection2DArray → detections adapter of ``gazeintent.adapters.detection.ros_adapters``, if present.
-
-    That adapter is written by the detection part of gazeintent and duck-types on attribute names,
-    so it accepts our cyclonedds messages as they are. Looked up once, when subscribing (importing
-    the detection package is not something to do on a DDS listener thread).
-    """
-    try:
-        from gazeintent.adapters.detection import ros_adapters
-    except ImportError:
-        return None
-    fn = getattr(ros_adapters, "from_detection2d_array", None)
-    return fn if callable(fn) else None
-
-
 def detections_callback(callback: DetectionCallback) -> Callable[[Any], None]:
-    """Wrap ``callback(msg, detections)`` into a per-message callback that converts when it can."""
-    convert = detection_converter()
+    """Wrap ``callback(msg, detections)`` into a per-message callback that converts the message.
+
+    ``detections`` is None when the message could not be converted (logged; a malformed message
+    must not stop the reader).
+    """
 
     def on_message(msg: Any) -> None:
         detections: list[Detection] | None = None
-        if convert is not None:
-            try:
-                detections = list(convert(msg))
-            except Exception as exc:  # noqa: BLE001  (a malformed message must not stop the reader)
-                log.warning("could not convert Detection2DArray to detections: %s", exc)
+        try:
+            detections = from_detection2d_array(msg)
+        except Exception as exc:  # noqa: BLE001
+            log.warning("could not convert Detection2DArray to detections: %s", exc)
         callback(msg, detections)
 
     return on_message
