@@ -192,9 +192,9 @@ def _robot(labels: list[str]) -> tuple[Any, Any, str]:
     try:
         import tomllib
 
+        from gazeintent.adapters.robot import make_link
         from gazeintent.adapters.robot.config import parse_pick_config
         from gazeintent.adapters.robot.executor import PickExecutor
-        from gazeintent.adapters.robot.link import make_link
         from gazeintent.apps.picks_example import example_toml
 
         cfg = parse_pick_config(tomllib.loads(example_toml(dry_run=True)), source="gazeintent picks-example --dry-run")

@@ -1,6 +1,7 @@
-"""The robot link: a small interface between gazeintent and a ROS 2 robot, and its factory.
+"""The robot link: a small interface between gazeintent and a ROS 2 robot.
 
-Backends (chosen by :func:`make_link`):
+Backends (chosen by :func:`gazeintent.adapters.robot.make_link`, which sits in the package because
+it needs every backend and every backend needs this interface):
 
 * ``dds``   — ROS 2 over DDS with the ``cyclonedds`` wheel, no ROS install needed (:mod:`.dds_link`);
 * ``rclpy`` — a ROS 2 node through rclpy when a ROS 2 install is sourced (:mod:`.rclpy_link`);
@@ -33,7 +34,6 @@ __all__ = [
     "LinkTopics",
     "RobotLink",
     "LinkError",
-    "make_link",
     "use_loopback",
     "loopback_config_path",
     "ros_domain_id",
@@ -322,37 +322,3 @@ def rclpy_discovery_env(env: Mapping[str, str], localhost: bool = False) -> dict
     if env.get("ROS_STATIC_PEERS", "").strip():  # Humble has no static peers; Jazzy keeps them with LOCALHOST
         return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     return {"ROS_LOCALHOST_ONLY": "1", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-
-
-def make_link(
-    backend: str = "auto", topics: LinkTopics | None = None, domain_id: int | None = None,
-    node_name: str = "gazeintent", localhost: bool = False,
-) -> RobotLink:
-    """Create a robot link: ``auto`` (rclpy if importable, else dds), ``dds``, ``rclpy`` or ``none``.
-
-    ``domain_id`` defaults to ROS_DOMAIN_ID (0 when unset). Discovery follows the ROS 2
-    environment (this machine only when nothing is set; docs/robot.md); ``localhost=True``
-    (``--localhost``) keeps the link on this machine whatever the environment says.
-    """
-    if backend not in BACKENDS:
-        raise LinkError(f"unknown robot link backend {backend!r}; choose one of {', '.join(BACKENDS)}")
-    if backend == "auto":
-        backend = "rclpy" if rclpy_available() else "dds"
-    if backend == "none":
-        from gazeintent.adapters.robot.none_link import NoneLink
-
-        return NoneLink(topics)
-    if backend == "rclpy":
-        if not rclpy_available():
-            raise LinkError(
-                "robot link backend 'rclpy' requested but 'import rclpy' fails: source a ROS 2 install "
-                "(e.g. 'source /opt/ros/jazzy/setup.bash') or use backend 'dds', which speaks ROS 2 "
-                "over Cyclone DDS without ROS"
-            )
-        os.environ.update(rclpy_discovery_env(os.environ, localhost))  # rcl reads them at init
-        from gazeintent.adapters.robot.rclpy_link import RclpyLink
-
-        return RclpyLink(topics, domain_id=domain_id, node_name=node_name)
-    from gazeintent.adapters.robot.dds_link import DdsLink
-
-    return DdsLink(topics, domain_id=domain_id, localhost=localhost)
