@@ -1,10 +1,11 @@
 """One home for ROS 2 messages: every definition registered once, and the bytes on the wire pinned.
 
 ``tests/data/ros_messages_cdr.json`` holds the CDR bytes (hex) of every message type gazeintent
-publishes on the robot link or writes into a session bag, made from fixed values. They were
-computed before the definitions moved into :mod:`gazeintent.adapters.ros_messages` (from the
-hand-written cyclonedds structs and the recorder's own typestore), so a peer or a bag of an older
-version still reads what this one sends. Frames' JPEG bytes are OpenCV's, not ours, and are left out.
+publishes on the robot link or writes into a session bag, made from fixed values (through the
+functions that publish or record them, where there are such). They were computed before the
+definitions moved into :mod:`gazeintent.adapters.ros_messages` (from the hand-written cyclonedds
+structs and the recorder's own typestore), so a peer or a bag of an older version still reads what
+this one sends. Frames' JPEG bytes are OpenCV's, not ours, and are left out.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import ast
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -63,7 +65,7 @@ def _link_messages() -> dict[str, m.Message]:
 def _bag_messages(tmp_path: Path) -> dict[str, bytes]:
     """The first message on every topic of a session bag, as the recorder wrote it."""
     path = tmp_path / "bag"
-    with BagWriter(path, video="jpeg", flush_interval=1000.0) as w:
+    with BagWriter(path, video="jpeg", flush_interval=1000.0, annotations=False) as w:
         for i in range(5):
             w.write(GazeSample(T0 + i * 0.01, 30.0 + i, 20.0, 0.9))
         w.write(EyeEvent(T0 + 0.05, EyeEventKind.BLINK_ONSET, 0.8))
@@ -71,7 +73,7 @@ def _bag_messages(tmp_path: Path) -> dict[str, bytes]:
         w.write(DEC)
         w.write(SEL)
         w.write(SourceEvent(T0 + 0.07, "outage", "2.5 s"))
-        w.write(Frame(T0 + 0.08, 3, np.zeros((48, 64, 3), np.uint8)))  # with its index and annotations
+        w.write(Frame(T0 + 0.08, 3, np.zeros((48, 64, 3), np.uint8)))  # and its index
     out: dict[str, bytes] = {}
     with Reader(path) as r:
         for conn, _, raw in r.messages():
@@ -80,12 +82,27 @@ def _bag_messages(tmp_path: Path) -> dict[str, bytes]:
     return out
 
 
+def _annotations(s: dict[str, Any], stamp: Any) -> Any:
+    """An ImageAnnotations with every field set (what the recorder draws depends on the overlay)."""
+    p2, col = s["foxglove_msgs/msg/Point2"], s["foxglove_msgs/msg/Color"]
+    red, clear = col(r=1.0, g=0.0, b=0.0, a=1.0), col(r=0.0, g=0.0, b=0.0, a=0.0)
+    pa = s["foxglove_msgs/msg/PointsAnnotation"]
+    return s["foxglove_msgs/msg/ImageAnnotations"](
+        circles=[s["foxglove_msgs/msg/CircleAnnotation"](timestamp=stamp, position=p2(x=12.5, y=30.0), diameter=8.0,
+                                                         thickness=2.0, fill_color=red, outline_color=clear)],
+        points=[pa(timestamp=stamp, type=pa.LINE_LOOP, points=[p2(x=1.0, y=2.0), p2(x=30.0, y=2.0), p2(x=30.0, y=40.0)],
+                   outline_color=red, outline_colors=[red, clear], fill_color=clear, thickness=3.0)],
+        texts=[s["foxglove_msgs/msg/TextAnnotation"](timestamp=stamp, position=p2(x=5.0, y=45.0), text="#7 cup d=0.125",
+                                                     font_size=12.0, text_color=red, background_color=clear)])
+
+
 def _typestore_messages() -> dict[str, bytes]:
-    """Frame messages with fixed payloads, and the inverse detection adapter."""
+    """Frame and annotation messages with fixed values, and the inverse detection adapter."""
     ts = ros_messages.typestore()
     s = ts.types
     stamp = s["builtin_interfaces/msg/Time"](sec=1_765_000_000, nanosec=123_456_789)
     msgs = {
+        "foxglove_msgs/msg/ImageAnnotations": _annotations(s, stamp),
         "foxglove_msgs/msg/CompressedVideo": s["foxglove_msgs/msg/CompressedVideo"](
             timestamp=stamp, frame_id="world_camera", data=np.arange(10, dtype=np.uint8), format="h264"),
         "sensor_msgs/msg/CompressedImage": s["sensor_msgs/msg/CompressedImage"](
