@@ -1,6 +1,7 @@
-"""The robot link: a small interface between gazeintent and a ROS 2 robot, and its factory.
+"""The robot link: a small interface between gazeintent and a ROS 2 robot.
 
-Backends (chosen by :func:`make_link`):
+Backends (chosen by :func:`gazeintent.adapters.robot.make_link`, which sits in the package because
+it needs every backend and every backend needs this interface):
 
 * ``dds``   — ROS 2 over DDS with the ``cyclonedds`` wheel, no ROS install needed (:mod:`.dds_link`);
 * ``rclpy`` — a ROS 2 node through rclpy when a ROS 2 install is sourced (:mod:`.rclpy_link`);
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
+from gazeintent.adapters.detection.ros_adapters import from_detection2d_array
 from gazeintent.adapters.robot import messages as m
 from gazeintent.method.types import Decision, Detection, Selection
 
@@ -32,7 +34,6 @@ __all__ = [
     "LinkTopics",
     "RobotLink",
     "LinkError",
-    "make_link",
     "use_loopback",
     "loopback_config_path",
     "ros_domain_id",
@@ -154,8 +155,8 @@ def selection_json(selection: Selection) -> str:
 
 def selection_detection(
     selection: Selection, detection: Detection | None = None, frame_id: str = "world_camera",
-    stamp: m.Time | None = None,
-) -> m.Detection2D:
+    stamp: m.Message | None = None,
+) -> m.Message:
     """The selection as vision_msgs/Detection2D: one hypothesis (label, confidence), ``id`` = track id.
 
     The box is the selected object's box when ``detection`` is given, else empty (size 0).
@@ -197,7 +198,7 @@ def decision_json(decision: Decision) -> str:
     )
 
 
-JointStateCallback = Callable[[m.JointState], None]
+JointStateCallback = Callable[[m.Message], None]  # a sensor_msgs/JointState
 DetectionCallback = Callable[[Any, list[Detection] | None], None]
 FloatCallback = Callable[[float], None]
 
@@ -221,8 +222,8 @@ class RobotLink(abc.ABC):
     def _publish(self, topic: str, sample: Any) -> None:
         """Send one message (a ``gazeintent.adapters.robot.messages`` IdlStruct) on ``topic``."""
 
-    def publish_trajectory(self, trajectory: m.JointTrajectory) -> None:
-        """Send a trajectory to the joint trajectory controller topic."""
+    def publish_trajectory(self, trajectory: m.Message) -> None:
+        """Send a trajectory (trajectory_msgs/JointTrajectory) to the joint trajectory controller topic."""
         self._publish(self.topics.trajectory, trajectory)
 
     def publish_gripper(self, value: float) -> None:
@@ -252,7 +253,8 @@ class RobotLink(abc.ABC):
         """Call ``callback(msg, detections)`` for every vision_msgs/Detection2DArray on ``topic``.
 
         ``detections`` is the message converted to :class:`gazeintent.method.types.Detection` by
-        ``gazeintent.adapters.detection.ros_adapters`` when that module is available, else None.
+        :func:`gazeintent.adapters.detection.ros_adapters.from_detection2d_array` (None when it
+        cannot be converted).
         """
 
     # status -------------------------------------------------------------------------------------
@@ -281,32 +283,19 @@ class RobotLink(abc.ABC):
         self.close()
 
 
-def detection_converter() -> Callable[[Any], list[Detection]] | None:
-    """The Detection2DArray → detections adapter of ``gazeintent.adapters.detection.ros_adapters``, if present.
-
-    That adapter is written by the detection part of gazeintent and duck-types on attribute names,
-    so it accepts our cyclonedds messages as they are. Looked up once, when subscribing (importing
-    the detection package is not something to do on a DDS listener thread).
-    """
-    try:
-        from gazeintent.adapters.detection import ros_adapters
-    except ImportError:
-        return None
-    fn = getattr(ros_adapters, "from_detection2d_array", None)
-    return fn if callable(fn) else None
-
-
 def detections_callback(callback: DetectionCallback) -> Callable[[Any], None]:
-    """Wrap ``callback(msg, detections)`` into a per-message callback that converts when it can."""
-    convert = detection_converter()
+    """Wrap ``callback(msg, detections)`` into a per-message callback that converts the message.
+
+    ``detections`` is None when the message could not be converted (logged; a malformed message
+    must not stop the reader).
+    """
 
     def on_message(msg: Any) -> None:
         detections: list[Detection] | None = None
-        if convert is not None:
-            try:
-                detections = list(convert(msg))
-            except Exception as exc:  # noqa: BLE001  (a malformed message must not stop the reader)
-                log.warning("could not convert Detection2DArray to detections: %s", exc)
+        try:
+            detections = from_detection2d_array(msg)
+        except Exception as exc:  # noqa: BLE001
+            log.warning("could not convert Detection2DArray to detections: %s", exc)
         callback(msg, detections)
 
     return on_message
@@ -333,37 +322,3 @@ def rclpy_discovery_env(env: Mapping[str, str], localhost: bool = False) -> dict
     if env.get("ROS_STATIC_PEERS", "").strip():  # Humble has no static peers; Jazzy keeps them with LOCALHOST
         return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     return {"ROS_LOCALHOST_ONLY": "1", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-
-
-def make_link(
-    backend: str = "auto", topics: LinkTopics | None = None, domain_id: int | None = None,
-    node_name: str = "gazeintent", localhost: bool = False,
-) -> RobotLink:
-    """Create a robot link: ``auto`` (rclpy if importable, else dds), ``dds``, ``rclpy`` or ``none``.
-
-    ``domain_id`` defaults to ROS_DOMAIN_ID (0 when unset). Discovery follows the ROS 2
-    environment (this machine only when nothing is set; docs/robot.md); ``localhost=True``
-    (``--localhost``) keeps the link on this machine whatever the environment says.
-    """
-    if backend not in BACKENDS:
-        raise LinkError(f"unknown robot link backend {backend!r}; choose one of {', '.join(BACKENDS)}")
-    if backend == "auto":
-        backend = "rclpy" if rclpy_available() else "dds"
-    if backend == "none":
-        from gazeintent.adapters.robot.none_link import NoneLink
-
-        return NoneLink(topics)
-    if backend == "rclpy":
-        if not rclpy_available():
-            raise LinkError(
-                "robot link backend 'rclpy' requested but 'import rclpy' fails: source a ROS 2 install "
-                "(e.g. 'source /opt/ros/jazzy/setup.bash') or use backend 'dds', which speaks ROS 2 "
-                "over Cyclone DDS without ROS"
-            )
-        os.environ.update(rclpy_discovery_env(os.environ, localhost))  # rcl reads them at init
-        from gazeintent.adapters.robot.rclpy_link import RclpyLink
-
-        return RclpyLink(topics, domain_id=domain_id, node_name=node_name)
-    from gazeintent.adapters.robot.dds_link import DdsLink
-
-    return DdsLink(topics, domain_id=domain_id, localhost=localhost)
