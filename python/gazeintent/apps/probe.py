@@ -96,8 +96,8 @@ class Endpoint:
 def discovered_endpoints(participant: DomainParticipant, wait_s: float = 1.0, until_topic: str | None = None) -> list[Endpoint]:
     """Publications and subscriptions seen by discovery within ``wait_s`` (ours included).
 
-    With ``until_topic`` (a DDS topic name like ``rt/joint_states``) it returns as soon as an
-    endpoint on that topic has been seen.
+    With ``until_topic`` (a DDS topic name like ``rt/joint_states``) it returns as soon as a
+    publication on that topic has been seen (or after ``wait_s``).
     """
     readers = {
         "publication": BuiltinDataReader(participant, BuiltinTopicDcpsPublication),
@@ -111,7 +111,9 @@ def discovered_endpoints(participant: DomainParticipant, wait_s: float = 1.0, un
                 if not getattr(s, "topic_name", None) or s.topic_name.startswith("DCPS"):
                     continue  # skip disposals and the builtin readers themselves
                 found[(kind, str(s.key))] = Endpoint(kind, s.topic_name, s.type_name, repr(s.qos))
-        if until_topic is not None and any(e.topic_name == until_topic for e in found.values()):
+        # A publisher is what a caller waits for: the subscriber side (a robot's controller) is
+        # usually there long before the node that will publish to it.
+        if until_topic is not None and any(e.topic_name == until_topic and e.kind == "publication" for e in found.values()):
             break
         if time.monotonic() >= deadline:
             break
@@ -125,7 +127,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "as JSON lines. Discovery follows the same ROS_* variables as every gazeintent participant.")
     parser.add_argument("--domain-id", type=int_range(0, 232), default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)")
     parser.add_argument("--wait", type=positive_float, default=2.0, help="seconds to listen (default 2)")
-    parser.add_argument("--until-topic", default=None, help="stop early once this DDS topic (e.g. rt/joint_states) is seen")
+    parser.add_argument("--until-topic", default=None, help="stop early once a publication on this DDS topic (e.g. rt/joint_states) is seen")
     parser.add_argument("--localhost", "--loopback", action="store_true",
                         help="this machine only (loopback), whatever ROS_* discovery variables or CYCLONEDDS_URI say")
 
