@@ -7,8 +7,9 @@ in-box; the GazeEMDs share one hypothesis cache so saliency is computed once per
 
 * real clips (``gazeintent.realdata``): Neon phone clip and the Pupil Invisible monitor clip
   (its burned-in overlay masked, :meth:`RealClip.masked_frame`), with the hand boxes and with the
-  default detector's boxes tracked by the pipeline's tracker (``load_default_detector``, its
-  outputs cached per frame index), each under 17 calibration conditions: no offset, and 2.5° and
+  default detector's boxes tracked by the pipeline's tracker (``load_default_detector`` through
+  the real-data evaluation's :class:`~gazeintent.evaluation_real.CachedDetector` with its class
+  filter, :func:`~gazeintent.evaluation_real.detector_classes`), each under 17 calibration conditions: no offset, and 2.5° and
   5° in 8 directions (:func:`gazeintent.realdata.offset_gaze`);
 * simulator (``gazeintent.evaluation``): Observing Objects recordings of the tuning participants
   (base seed 101, 2 participants × 4 objects) and the evaluation participants (base seed 0,
@@ -23,9 +24,10 @@ scored on the other part:
 * fold B: fit on the PI clip + simulator tuning seeds; report on the Neon clip + evaluation seeds;
 * shipped defaults: fit on both clips + tuning seeds (in-sample on the clips: not a result).
 
-Real-clip scoring: a prediction names a tracked object; with hand boxes its name is the hand
-box's; with detector boxes it is the hand box of that frame with IoU ≥ 0.3, else the detector's
-class (e.g. a false "train" on the trees: wrong against the label "none"). Kappa, accuracy over
+Real-clip scoring: a prediction names a tracked object, and the object is named exactly as
+``gazeintent eval --real-only`` names it (:func:`gazeintent.evaluation_real.name_box`): the hand
+box of that frame it overlaps most if IoU ≥ ``evaluation_real.MIN_IOU`` (a hand box names
+itself), else "other" (wrong against every label). Kappa, accuracy over
 labelled samples (:func:`gazeintent.realdata.cohen_kappa`), flips per second during steady looks
 (:func:`gazeintent.realdata.flips_per_second`).
 
@@ -50,7 +52,7 @@ from typing import Any
 import numpy as np
 from gazeintent import realdata
 from gazeintent.classifiers import make_classifier
-from gazeintent.detection.base import box_iou_matrix
+from gazeintent.evaluation_real import CachedDetector, detector_classes, name_box
 from gazeintent.decision import (
     DEFAULT_EVIDENCE,
     DEFAULT_PARAMS,
@@ -89,40 +91,30 @@ class Run:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
-def _names(objects: tuple[Detection, ...], hand: dict[str, Detection], source: str) -> dict[int, str]:
+def _names(objects: tuple[Detection, ...], hand: dict[str, Detection]) -> dict[int, str]:
+    """Track id → labelled object, through the real-data evaluation's one mapping
+    (:func:`gazeintent.evaluation_real.name_box`: the hand box of the frame with the highest IoU
+    ≥ ``MIN_IOU``, else "other"; a hand box names itself)."""
     out: dict[int, str] = {}
     for d in objects:
         assert d.track_id is not None
-        if source == "hand":
-            out[d.track_id] = next(n for n, h in hand.items() if h.track_id == d.track_id)
-            continue
-        if not hand:
-            out[d.track_id] = d.label
-            continue
-        iou = box_iou_matrix(np.array([[d.x0, d.y0, d.x1, d.y1]]), np.array([[h.x0, h.y0, h.x1, h.y1] for h in hand.values()]))[0]
-        j = int(np.argmax(iou))
-        out[d.track_id] = list(hand)[j] if iou[j] >= 0.3 else d.label
+        out[d.track_id] = name_box(d, hand)
     return out
 
 
-def detector_outputs(clip: realdata.RealClip, cache: dict[str, Any]) -> list[list[Detection]]:
-    """The default detector's boxes per frame index (masked frames), cached."""
-    key = f"det:{clip.name}"
-    if key not in cache:
-        from gazeintent.detection.models import load_default_detector
-
-        det = load_default_detector()
-        cache[key] = [list(det(clip.masked_frame(f))) for f in range(clip.n_frames)]
-    return cache[key]
-
-
-def real_runs(clip_name: str, source: str, cache: dict[str, Any], conditions: list[tuple[float, float]]) -> list[Run]:
+def real_runs(clip_name: str, source: str, conditions: list[tuple[float, float]]) -> list[Run]:
     """The clip under every condition with ``source`` boxes ("hand" or "detector")."""
     clip = realdata.load_clip(clip_name)
     cam = clip.camera
-    dets = detector_outputs(clip, cache) if source == "detector" else None
-    # Objects per frame, tracked once (deterministic, independent of the gaze).
-    tracker_pipe = Pipeline(make_classifier("inbox"), detector=(lambda img: []) if dets is not None else None)
+    detector = None
+    if source == "detector":
+        from gazeintent.detection.models import load_default_detector
+
+        # The real-data evaluation's detector cache and class filter (one per clip frame).
+        detector = CachedDetector(load_default_detector(), detector_classes(clip))
+    # Objects per frame, tracked once (deterministic, independent of the gaze): the detector
+    # through the pipeline's duplicate merge and tracker, as evaluation_real.run_clip does.
+    tracker_pipe = Pipeline(make_classifier("inbox"), detector=detector)
     hcache = HypothesisCache(2000, 40, seed=0)
     setups = []
     for dx, dy in conditions:
@@ -137,30 +129,29 @@ def real_runs(clip_name: str, source: str, cache: dict[str, Any], conditions: li
     n = len(clip.samples)
     preds = [{m: [None] * n for m in BASELINES} for _ in conditions]
     names_per = [[{} for _ in range(n)] for _ in conditions]
-    last_f = -1
-    objects: tuple[Detection, ...] = ()
-    for i in range(n):
-        f = int(clip.sample_frame[i])
-        if f != last_f:
-            img = clip.masked_frame(f)
-            frame = Frame(float(clip.frame_timestamps[f]), f, img)
-            if dets is None:
-                objects = tuple(clip.boxes[f].values())
-                tf = TrackedFrame(frame, objects)
-            else:
-                tf = tracker_pipe.track(frame, dets[f])
-                objects = tf.objects
-            for _, _, pipes in setups:
-                for p in pipes.values():
-                    p.feed(tf)
-            last_f = f
-        nm = _names(objects, clip.boxes[f], source)
-        for c, (samples, _model, pipes) in enumerate(setups):
-            names_per[c][i] = nm
-            for m, p in pipes.items():
-                d = p.feed(samples[i]).decision
-                if m in preds[c]:
-                    preds[c][m][i] = None if d is None or d.target is None else nm.get(d.target, "?")
+    by_frame: dict[int, list[int]] = {}
+    for i, f in enumerate(clip.sample_frame):
+        by_frame.setdefault(int(f), []).append(i)
+    # Every frame goes in, also those without gaze samples (the tracker must see them), and each
+    # frame's samples after it: the order of evaluation_real.run_clip.
+    for f in range(clip.n_frames):
+        frame = Frame(float(clip.frame_timestamps[f]), f, clip.masked_frame(f))
+        if detector is None:
+            tf = TrackedFrame(frame, tuple(clip.boxes[f].values()))
+        else:
+            detector.select(f)
+            tf = tracker_pipe.track(frame)
+        for _, _, pipes in setups:
+            for p in pipes.values():
+                p.feed(tf)
+        nm = _names(tf.objects, clip.boxes[f])
+        for i in by_frame.get(f, ()):
+            for c, (samples, _model, pipes) in enumerate(setups):
+                names_per[c][i] = nm
+                for m, p in pipes.items():
+                    d = p.feed(samples[i]).decision
+                    if m in preds[c]:
+                        preds[c][m][i] = None if d is None or d.target is None else nm.get(d.target, "?")
     out = []
     for c, (dx, dy) in enumerate(conditions):
         out.append(Run("real", f"{clip_name}/{source}/{dx:+.2f},{dy:+.2f}", list(clip.labels), clip.times,
@@ -274,8 +265,9 @@ def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = 
         base = replace(DEFAULT_PARAMS, tolerance_deg=tol)
         X, y, w = cue_table(runs, base)
         ev = fit_evidence(X, y, source=source, sample_weight=w, use=use)
-        for sr, er, rc in itertools.product(grid["switch_rate"], grid["evidence_rate"], grid.get("recalibrate_s", [0.0])):
-            params = replace(base, switch_rate=sr, evidence_rate=er, recalibrate_s=rc)
+        for sr, er, rc, hy in itertools.product(grid["switch_rate"], grid["evidence_rate"], grid.get("recalibrate_s", [0.0]),
+                                                grid.get("hysteresis_nats", [0.0])):
+            params = replace(base, switch_rate=sr, evidence_rate=er, recalibrate_s=rc, hysteresis_nats=hy)
             rk = [score(r, model_pred(r, params, ev)) for r in real]
             sk = [score(r, model_pred(r, params, ev)) for r in sim]
             by_group: dict[str, list[float]] = {}
@@ -290,7 +282,8 @@ def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = 
             sim_part = float(np.mean(ks)) if ks else None
             parts = [x for x in (real_part, sim_part) if x is not None]
             obj = float(np.mean(parts)) - 0.1 * max(flips - 1.0, 0.0)
-            info = {"tolerance_deg": tol, "switch_rate": sr, "evidence_rate": er, "recalibrate_s": rc, "objective": obj,
+            info = {"tolerance_deg": tol, "switch_rate": sr, "evidence_rate": er, "recalibrate_s": rc, "hysteresis_nats": hy,
+                    "objective": obj,
                     "real_mean_kappa": float(np.mean(kr)) if kr else None, "real_min_kappa": float(np.min(kr)) if kr else None,
                     "sim_mean_kappa": float(np.mean(ks)) if ks else None, "real_flips": float(flips)}
             if log:
@@ -436,7 +429,7 @@ def main() -> int:
         for src in args.sources.split(","):
             key = f"runs:{clip}:{src}:{len(conds)}"
             if key not in cache:
-                cache[key] = real_runs(clip, src, cache, conds)
+                cache[key] = real_runs(clip, src, conds)
                 args.cache.write_bytes(pickle.dumps(cache))
             runs[f"{clip}:{src}"] = cache[key]
             print(f"{clip} {src}: {len(cache[key])} conditions ({time.time() - t0:.0f} s)", flush=True)
@@ -447,8 +440,10 @@ def main() -> int:
             args.cache.write_bytes(pickle.dumps(cache))
         runs[f"sim{seed}"] = cache[key]
         print(f"sim {seed}: {len(cache[key])} recordings ({time.time() - t0:.0f} s)", flush=True)
-    grid = {"tolerance_deg": [2.0, 3.0, 4.0], "switch_rate": [0.3, 1.0, 3.0], "evidence_rate": [10.0, 20.0, 40.0, 80.0],
-            "recalibrate_s": [0.0, 2.0]}
+    # Switch rate 0.3/s and evidence rate 10/s were never chosen by any fold in earlier runs
+    # (training data only); the recalibration's rate and the output hysteresis joined the grid.
+    grid = {"tolerance_deg": [2.0, 3.0, 4.0], "switch_rate": [1.0, 3.0], "evidence_rate": [20.0, 40.0, 80.0],
+            "recalibrate_s": [0.0, 0.5, 2.0], "hysteresis_nats": [0.0, 1.0]}
     if args.grid:
         grid = {**grid, **json.loads(args.grid)}
     srcs = args.sources.split(",")

@@ -60,6 +60,24 @@ def test_sticky_one_outlier_does_not_switch_but_a_look_does():
     assert all(d == 2 for d in look[first:])  # one switch, no flicker
 
 
+def test_hysteresis_holds_the_decision_until_a_challenger_leads_clearly():
+    # Gaze between A and B that keeps drifting across the midpoint: the plain MAP follows every
+    # crossing; with hysteresis the decision holds until the posterior favours the other object
+    # by the margin, so it changes less often — and a real look still switches it.
+    geom = box_geometry([A, B], [1, 2], CAM)
+    mid = (600.0, 360.0)
+    wobble = [(mid[0] + (-250.0 if (i // 6) % 2 else 250.0), mid[1]) for i in range(240)]
+    flips = {}
+    for h in (0.0, 3.0):
+        f = GazeFilter(replace(DEFAULT_PARAMS, hysteresis_nats=h, recalibrate_s=0.0))
+        dec = [f.step(s) for s in _steps(geom, [_centre(A)] * 100 + wobble)]
+        flips[h] = sum(1 for a, b in zip(dec[100:], dec[101:]) if a != b)
+        look = [f.step(s) for s in _steps(geom, [_centre(B)] * 100, t0=2.0)]
+        assert look[-1] == 2
+    assert flips[0.0] >= 4
+    assert flips[3.0] < flips[0.0]
+
+
 def test_switch_cost_is_per_second_not_per_sample():
     # The same 0.2 s of evidence at 200 Hz and at 50 Hz ends in nearly the same posterior.
     geom = box_geometry([A], [1], CAM)
@@ -143,6 +161,8 @@ def test_params_are_validated():
         DecisionParams(switch_rate=0.0)
     with pytest.raises(ValueError):
         DecisionParams(recal_confidence=1.5)
+    with pytest.raises(ValueError):
+        DecisionParams(hysteresis_nats=-1.0)
     with pytest.raises(ValueError):
         Evidence(weights=(1.0,), bias=0.0, base_rate=0.5)
 

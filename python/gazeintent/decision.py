@@ -56,7 +56,8 @@ Implicit recalibration (optional, ``recalibrate_s > 0``)
     every later sample. On by default (2 s): see docs/evaluation.md, "Decision model", for what
     it measured.
 
-The decision is the state of highest posterior; ``Decision.distances[j] = 1 − p(j)``. The
+The decision is the state of highest posterior, held against a challenger until the challenger
+leads by ``hysteresis_nats`` (:class:`DecisionParams`); ``Decision.distances[j] = 1 − p(j)``. The
 defaults of :class:`DecisionParams` and :data:`DEFAULT_EVIDENCE` were fitted by
 ``benches/fit_decision.py`` (what was fitted on which data is stated there and in
 docs/evaluation.md).
@@ -145,6 +146,14 @@ class DecisionParams:
         (the gaze is pulled into the box's inner part, not to its very edge).
     recal_max_deg:
         degrees. Bound on the estimated offset's magnitude (beyond what calibration error does).
+    hysteresis_nats:
+        nats. The decision moves from the state it names to another only when that state's log
+        posterior exceeds the named one's by more than this (or the named object is gone): a
+        posterior that hovers between two neighbouring objects — gaze between two people, a
+        calibration error that puts it on the border — then does not flip the decision with
+        every sample, at the price of a little latency (a few samples: the tempered evidence
+        moves the log ratio by up to ``evidence_rate · dt · llr_cap`` per sample). 0 = the
+        plain maximum a posteriori state. Fitted with the temporal parameters.
     """
 
     switch_rate: float = 3.0
@@ -160,13 +169,14 @@ class DecisionParams:
     recal_confidence: float = 0.95
     recal_margin: float = 0.5
     recal_max_deg: float = 6.0
+    hysteresis_nats: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("switch_rate", "evidence_rate", "llr_cap", "smooth_s", "emd_cap", "angle_cap", "max_dt"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        for name in ("tolerance_deg", "recalibrate_s", "recal_max_deg"):
+        for name in ("tolerance_deg", "recalibrate_s", "recal_max_deg", "hysteresis_nats"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be ≥ 0, got {v!r}")
@@ -328,6 +338,7 @@ class GazeFilter:
         self._geom: Geometry | None = None
         self._started = False
         self.last_cues: dict[int, tuple[float, ...]] = {}
+        self.output: int | None = None  # the state the decision names (hysteresis_nats)
 
     # ---------------------------------------------------------------------- per sample
     def _adopt(self, geom: Geometry) -> None:
@@ -375,7 +386,8 @@ class GazeFilter:
 
     def step(self, s: TraceStep) -> int | None:
         """One gaze sample: transition over the time since the previous one, then (for a usable
-        sample) the evidence of every object. Returns the state of highest posterior."""
+        sample) the evidence of every object. Returns the state the decision names: the state of
+        highest posterior, held against a challenger until it leads by ``hysteresis_nats``."""
         p = self.params
         self._adopt(s.geometry)
         post = self.posterior
@@ -423,7 +435,17 @@ class GazeFilter:
                 self._recalibrate(sx, sy, dt)
         else:
             self.last_cues = {}
-        return max(post, key=post.__getitem__)  # type: ignore[arg-type]
+        return self._choose()
+
+    def _choose(self) -> int | None:
+        post = self.posterior
+        best = max(post, key=post.__getitem__)
+        cur = self.output
+        h = self.params.hysteresis_nats
+        if best != cur and (h <= 0.0 or cur not in post or post[cur] <= 0.0
+                            or post[best] > post[cur] * math.exp(h)):
+            self.output = best
+        return self.output
 
     def _recalibrate(self, sx: float, sy: float, dt: float) -> None:
         p = self.params
@@ -632,7 +654,8 @@ class DecisionModel:
     def _decision(self, t: float, target: int | None = None) -> Decision:
         post = self.filter.posterior
         if target is None:
-            target = max(post, key=post.__getitem__) if post else None  # type: ignore[arg-type]
+            out = self.filter.output
+            target = out if out is not None and out in self._geom.ids else None
         dist = {k: 1.0 - post.get(k, 0.0) for k in self._geom.ids}
         return Decision(timestamp=t, target=target, distances=dist, method=self.method,
                         label=self._labels.get(target) if target is not None else None)

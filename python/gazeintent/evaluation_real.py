@@ -71,6 +71,7 @@ __all__ = [
     "Offset",
     "Condition",
     "CachedDetector",
+    "detector_classes",
     "offset_conditions",
     "method_names",
     "name_box",
@@ -181,9 +182,18 @@ class CachedDetector:
         return list(self._memo[index])
 
 
+def detector_classes(clip: RealClip) -> list[str]:
+    """The detector classes kept on ``clip``: the COCO classes of its labelled objects ("cell
+    phone" on Neon, "person" on PI) — only those objects have ground truth, so any other class
+    would only ever be scored :data:`OTHER`."""
+    return sorted({realdata.COCO_CLASS.get(o, o) for o in clip.object_ids})
+
+
 def name_box(box: Detection | None, hand: Mapping[str, Detection], min_iou: float = MIN_IOU) -> str:
     """The labelled object a decided box stands for: the hand box it overlaps most (IoU), or
-    :data:`OTHER` when none reaches ``min_iou``; :data:`NOTHING` for no box."""
+    :data:`OTHER` when none reaches ``min_iou``; :data:`NOTHING` for no box. The one mapping of
+    decisions to labels: the real-data evaluation and ``benches/fit_decision.py`` (which fits
+    and scores the decision model) both name tracks through it."""
     if box is None:
         return NOTHING
     if not hand:
@@ -249,7 +259,7 @@ def run_clip(
 
     t0 = time.perf_counter()
     overlay = realdata.mask_radius_px(clip.name) > 0
-    classes = sorted({realdata.COCO_CLASS.get(o, o) for o in clip.object_ids})
+    classes = detector_classes(clip)
     cached = {m: CachedDetector(detector, classes) for m in (True, False)} if detector is not None else {}
     shifted: dict[Offset, list[GazeSample]] = {}
     pipes: dict[Condition, Pipeline] = {}
