@@ -133,7 +133,9 @@ def test_recalibration_learns_a_constant_offset():
     # Gaze steadily 20 px (≈ 1.5°) left of A, within the tolerance of an evidence that trusts
     # it: with recalibration on, the estimated offset moves the gaze into the box.
     geom = box_geometry([A], [1], CAM)
-    params = replace(DEFAULT_PARAMS, recalibrate_s=0.5, tolerance_deg=5.0)
+    # Evidence rate and switch rate explicit: the posterior must pass recal_confidence on this
+    # evidence (independent of the shipped defaults).
+    params = replace(DEFAULT_PARAMS, recalibrate_s=0.5, tolerance_deg=5.0, evidence_rate=40.0, switch_rate=3.0)
     ev = Evidence(weights=(-0.2, -0.2, -2.0, -1.0), bias=2.0, base_rate=0.5)
     f = GazeFilter(params, ev)
     for s in _steps(geom, [(A.x0 - 20.0, 360.0)] * 600):

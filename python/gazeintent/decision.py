@@ -53,7 +53,7 @@ Implicit recalibration (optional, ``recalibrate_s > 0``)
     between the smoothed gaze and the nearest point of that object's box shrunk by
     ``recal_margin`` of its size is folded into a slowly varying calibration offset (time
     constant ``recalibrate_s``, magnitude at most ``recal_max_deg``), which is subtracted from
-    every later sample. On by default (2 s): see docs/evaluation.md, "Decision model", for what
+    every later sample. On by default (0.5 s): see docs/evaluation.md, "Decision model", for what
     it measured.
 
 The decision is the state of highest posterior, held against a challenger until the challenger
@@ -108,10 +108,11 @@ class DecisionParams:
     switch_rate:
         1/s. Rate at which the person re-draws what they look at (a switch costs probability
         ``1 − exp(−switch_rate·dt)``). Fitted: grid {0.3, 1, 3} maximising the objective of
-        ``benches/fit_decision.py`` (kappa on real clips and simulator, flips penalised); 3/s.
+        ``benches/fit_decision.py`` (kappa on real clips and simulator, flips penalised); 3/s
+        (grid {1, 3}; 0.3 was never chosen in earlier fits).
     evidence_rate:
         1/s. Independent observations one second of gaze is worth (tempers the per-sample
-        evidence, whose samples are correlated). Fitted with ``switch_rate``.
+        evidence, whose samples are correlated). Fitted with ``switch_rate`` on {20, 40, 80}: 20/s.
     llr_cap:
         nats. Per-sample log likelihood ratios are clipped to ±this, so that no single
         (outlier) sample decides. 8 nats ≈ a 3000:1 ratio: far gaze is strong, not infinite,
@@ -137,8 +138,8 @@ class DecisionParams:
         s. Longer gaps between usable samples are treated as this long (a tracking loss must
         not let the transition forget everything at once).
     recalibrate_s:
-        s. Time constant of the implicit recalibration; 0 = off. Fitted on {0, 2}: every fit
-        chose 2 s (what it changes: docs/evaluation.md, "Decision model").
+        s. Time constant of the implicit recalibration; 0 = off. Fitted on {0, 0.5, 2}: every
+        fit chose 0.5 s (what it changes: docs/evaluation.md, "Decision model").
     recal_confidence:
         posterior probability above which the believed object teaches the offset.
     recal_margin:
@@ -153,11 +154,12 @@ class DecisionParams:
         calibration error that puts it on the border — then does not flip the decision with
         every sample, at the price of a little latency (a few samples: the tempered evidence
         moves the log ratio by up to ``evidence_rate · dt · llr_cap`` per sample). 0 = the
-        plain maximum a posteriori state. Fitted with the temporal parameters.
+        plain maximum a posteriori state. Fitted on {0, 1} with the temporal parameters: 0 (only
+        the fit on the PI clip chose 1, and it cost κ on the Neon clip).
     """
 
     switch_rate: float = 3.0
-    evidence_rate: float = 40.0
+    evidence_rate: float = 20.0
     llr_cap: float = 8.0
     smooth_s: float = 0.08
     tolerance_deg: float = 2.0
@@ -165,7 +167,7 @@ class DecisionParams:
     angle_cap: float = 8.0
     min_confidence: float = 0.6
     max_dt: float = 0.1
-    recalibrate_s: float = 2.0
+    recalibrate_s: float = 0.5
     recal_confidence: float = 0.95
     recal_margin: float = 0.5
     recal_max_deg: float = 6.0
@@ -222,16 +224,17 @@ class Evidence:
 
 
 # Fitted by benches/fit_decision.py on both real clips (hand and detector boxes of the Neon clip,
-# hand boxes of the PI clip; each under 17 calibration conditions: none, 2.5° and 5° in 8
-# directions) + the simulator's tuning participants (base seed 101). Held-out figures (fit on one
-# clip, scored on the other and on the evaluation seeds) are in docs/evaluation.md.
-# Units: weights per degree (angle cues) and per box diagonal (EMD); bias in nats.
+# hand boxes of the PI clip — its detector boxes hold the labelled people too rarely to teach
+# anything; each under 17 calibration conditions: none, 2.5° and 5° in 8 directions; tracks named
+# by evaluation_real.name_box) + the simulator's tuning participants (base seed 101). Held-out
+# figures (fit on one clip, scored on the other and on the evaluation seeds) are in
+# docs/evaluation.md. Units: weights per degree (angle cues) and per box diagonal (EMD); bias in nats.
 DEFAULT_EVIDENCE = Evidence(
-    weights=(-1.5260873069456262, -0.4812009742064744, 1.1760609432385896, -1.7665999041885343),
-    bias=3.337926570037029,
-    base_rate=0.5902858337705531,
+    weights=(-1.3919047341228477, -0.26313437605174805, 0.857661604078282, -2.0820523410629668),
+    bias=3.3637604001423784,
+    base_rate=0.599566937443475,
     source="benches/fit_decision.py: Neon clip (hand + detector boxes) + PI clip (hand boxes), 17 offset "
-           "conditions each, + simulator tuning seeds 101",
+           "conditions each, + simulator tuning seeds 101 (tracks named by evaluation_real.name_box)",
 )
 DEFAULT_PARAMS = DecisionParams()
 
