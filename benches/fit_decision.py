@@ -52,7 +52,6 @@ from typing import Any
 import numpy as np
 from gazeintent import realdata
 from gazeintent.classifiers import make_classifier
-from gazeintent.evaluation_real import CachedDetector, detector_classes, name_box
 from gazeintent.decision import (
     DEFAULT_EVIDENCE,
     DEFAULT_PARAMS,
@@ -64,6 +63,7 @@ from gazeintent.decision import (
     fit_evidence,
     replay,
 )
+from gazeintent.evaluation_real import CachedDetector, detector_classes, name_box
 from gazeintent.hypothesis import HypothesisCache
 from gazeintent.intent import GazeEMD
 from gazeintent.pipeline import Pipeline, TrackedFrame
@@ -450,8 +450,13 @@ def main() -> int:
     use = args.use.split(",") if args.use else None
     neon = [r for s in srcs for r in runs[f"{realdata.NEON_CLIP}:{s}"]]
     pi = [r for s in srcs for r in runs[f"{realdata.PI_CLIP}:{s}"]]
+    # The split (docs/evaluation.md, "How it was fitted and scored"): each fold is fitted on one
+    # real clip + the simulator's tuning seeds and reported on the other clip + the evaluation
+    # seeds; the shipped defaults are fitted on both clips + the tuning seeds (the evaluation
+    # seeds stay held out; the clips are then in-sample).
     folds = {"A (fit Neon + sim101; report PI + sim0)": (neon + runs["sim101"], pi + runs["sim0"]),
              "B (fit PI + sim101; report Neon + sim0)": (pi + runs["sim101"], neon + runs["sim0"])}
+    shipped_train = neon + pi + runs["sim101"]
     if args.defaults:
         print("\nthe shipped defaults (gazeintent.decision.DEFAULT_PARAMS / DEFAULT_EVIDENCE)", flush=True)
         res = {"real_in_sample": report(neon + pi, DEFAULT_PARAMS, DEFAULT_EVIDENCE, "defaults: real clips (in-sample)"),
@@ -468,8 +473,7 @@ def main() -> int:
         args.out.write_text(json.dumps(abl, indent=1))
         return 0
     results: dict[str, Any] = {}
-    for fold, (train, test) in {"A (fit Neon + sim101; report PI + sim0)": (neon + runs["sim101"], pi + runs["sim0"]),
-                                "B (fit PI + sim101; report Neon + sim0)": (pi + runs["sim101"], neon + runs["sim0"])}.items():
+    for fold, (train, test) in folds.items():
         print(f"\nfold {fold}: fitting", flush=True)
         params, ev, info = fit(train, grid, source=f"fold {fold}", log=False, use=use)
         print("  chosen", info, "\n  evidence", ev)
@@ -477,7 +481,7 @@ def main() -> int:
                          "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,
                          "test": report(test, params, ev, f"fold {fold}: held-out")}
     print("\nshipped defaults: fit on both clips + sim101", flush=True)
-    params, ev, info = fit(neon + pi + runs["sim101"], grid, source="both clips + sim101", log=False, use=use)
+    params, ev, info = fit(shipped_train, grid, source="both clips + sim101", log=False, use=use)
     print("  chosen", info, "\n  evidence", ev)
     results["all"] = {"params": {f: getattr(params, f) for f in params.__dataclass_fields__},
                       "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,

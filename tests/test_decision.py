@@ -4,6 +4,7 @@ real Neon clip (skipped without ../shared/data)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -71,7 +72,7 @@ def test_hysteresis_holds_the_decision_until_a_challenger_leads_clearly():
     for h in (0.0, 3.0):
         f = GazeFilter(replace(DEFAULT_PARAMS, hysteresis_nats=h, recalibrate_s=0.0))
         dec = [f.step(s) for s in _steps(geom, [_centre(A)] * 100 + wobble)]
-        flips[h] = sum(1 for a, b in zip(dec[100:], dec[101:]) if a != b)
+        flips[h] = sum(1 for a, b in itertools.pairwise(dec[100:]) if a != b)
         look = [f.step(s) for s in _steps(geom, [_centre(B)] * 100, t0=2.0)]
         assert look[-1] == 2
     assert flips[0.0] >= 4
