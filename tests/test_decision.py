@@ -4,6 +4,7 @@ real Neon clip (skipped without ../shared/data)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -58,6 +59,24 @@ def test_sticky_one_outlier_does_not_switch_but_a_look_does():
     assert look[0] == 1 and look[-1] == 2
     first = look.index(2)
     assert all(d == 2 for d in look[first:])  # one switch, no flicker
+
+
+def test_hysteresis_holds_the_decision_until_a_challenger_leads_clearly():
+    # Gaze between A and B that keeps drifting across the midpoint: the plain MAP follows every
+    # crossing; with hysteresis the decision holds until the posterior favours the other object
+    # by the margin, so it changes less often — and a real look still switches it.
+    geom = box_geometry([A, B], [1, 2], CAM)
+    mid = (600.0, 360.0)
+    wobble = [(mid[0] + (-250.0 if (i // 6) % 2 else 250.0), mid[1]) for i in range(240)]
+    flips = {}
+    for h in (0.0, 3.0):
+        f = GazeFilter(replace(DEFAULT_PARAMS, hysteresis_nats=h, recalibrate_s=0.0))
+        dec = [f.step(s) for s in _steps(geom, [_centre(A)] * 100 + wobble)]
+        flips[h] = sum(1 for a, b in itertools.pairwise(dec[100:]) if a != b)
+        look = [f.step(s) for s in _steps(geom, [_centre(B)] * 100, t0=2.0)]
+        assert look[-1] == 2
+    assert flips[0.0] >= 4
+    assert flips[3.0] < flips[0.0]
 
 
 def test_switch_cost_is_per_second_not_per_sample():
@@ -115,7 +134,9 @@ def test_recalibration_learns_a_constant_offset():
     # Gaze steadily 20 px (≈ 1.5°) left of A, within the tolerance of an evidence that trusts
     # it: with recalibration on, the estimated offset moves the gaze into the box.
     geom = box_geometry([A], [1], CAM)
-    params = replace(DEFAULT_PARAMS, recalibrate_s=0.5, tolerance_deg=5.0)
+    # Evidence rate and switch rate explicit: the posterior must pass recal_confidence on this
+    # evidence (independent of the shipped defaults).
+    params = replace(DEFAULT_PARAMS, recalibrate_s=0.5, tolerance_deg=5.0, evidence_rate=40.0, switch_rate=3.0)
     ev = Evidence(weights=(-0.2, -0.2, -2.0, -1.0), bias=2.0, base_rate=0.5)
     f = GazeFilter(params, ev)
     for s in _steps(geom, [(A.x0 - 20.0, 360.0)] * 600):
@@ -143,6 +164,8 @@ def test_params_are_validated():
         DecisionParams(switch_rate=0.0)
     with pytest.raises(ValueError):
         DecisionParams(recal_confidence=1.5)
+    with pytest.raises(ValueError):
+        DecisionParams(hysteresis_nats=-1.0)
     with pytest.raises(ValueError):
         Evidence(weights=(1.0,), bias=0.0, base_rate=0.5)
 

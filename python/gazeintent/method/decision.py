@@ -53,10 +53,11 @@ Implicit recalibration (optional, ``recalibrate_s > 0``)
     between the smoothed gaze and the nearest point of that object's box shrunk by
     ``recal_margin`` of its size is folded into a slowly varying calibration offset (time
     constant ``recalibrate_s``, magnitude at most ``recal_max_deg``), which is subtracted from
-    every later sample. On by default (2 s): see docs/evaluation.md, "Decision model", for what
+    every later sample. On by default (0.5 s): see docs/evaluation.md, "Decision model", for what
     it measured.
 
-The decision is the state of highest posterior; ``Decision.distances[j] = 1 − p(j)``. The
+The decision is the state of highest posterior, held against a challenger until the challenger
+leads by ``hysteresis_nats`` (:class:`DecisionParams`); ``Decision.distances[j] = 1 − p(j)``. The
 defaults of :class:`DecisionParams` and :data:`DEFAULT_EVIDENCE` were fitted by
 ``benches/fit_decision.py`` (what was fitted on which data is stated there and in
 docs/evaluation.md).
@@ -107,10 +108,11 @@ class DecisionParams:
     switch_rate:
         1/s. Rate at which the person re-draws what they look at (a switch costs probability
         ``1 − exp(−switch_rate·dt)``). Fitted: grid {0.3, 1, 3} maximising the objective of
-        ``benches/fit_decision.py`` (kappa on real clips and simulator, flips penalised); 3/s.
+        ``benches/fit_decision.py`` (kappa on real clips and simulator, flips penalised); 3/s
+        (grid {1, 3}; 0.3 was never chosen in earlier fits).
     evidence_rate:
         1/s. Independent observations one second of gaze is worth (tempers the per-sample
-        evidence, whose samples are correlated). Fitted with ``switch_rate``.
+        evidence, whose samples are correlated). Fitted with ``switch_rate`` on {20, 40, 80}: 20/s.
     llr_cap:
         nats. Per-sample log likelihood ratios are clipped to ±this, so that no single
         (outlier) sample decides. 8 nats ≈ a 3000:1 ratio: far gaze is strong, not infinite,
@@ -136,8 +138,8 @@ class DecisionParams:
         s. Longer gaps between usable samples are treated as this long (a tracking loss must
         not let the transition forget everything at once).
     recalibrate_s:
-        s. Time constant of the implicit recalibration; 0 = off. Fitted on {0, 2}: every fit
-        chose 2 s (what it changes: docs/evaluation.md, "Decision model").
+        s. Time constant of the implicit recalibration; 0 = off. Fitted on {0, 0.5, 2}: every
+        fit chose 0.5 s (what it changes: docs/evaluation.md, "Decision model").
     recal_confidence:
         posterior probability above which the believed object teaches the offset.
     recal_margin:
@@ -145,10 +147,19 @@ class DecisionParams:
         (the gaze is pulled into the box's inner part, not to its very edge).
     recal_max_deg:
         degrees. Bound on the estimated offset's magnitude (beyond what calibration error does).
+    hysteresis_nats:
+        nats. The decision moves from the state it names to another only when that state's log
+        posterior exceeds the named one's by more than this (or the named object is gone): a
+        posterior that hovers between two neighbouring objects — gaze between two people, a
+        calibration error that puts it on the border — then does not flip the decision with
+        every sample, at the price of a little latency (a few samples: the tempered evidence
+        moves the log ratio by up to ``evidence_rate · dt · llr_cap`` per sample). 0 = the
+        plain maximum a posteriori state. Fitted on {0, 1} with the temporal parameters: 0 (only
+        the fit on the PI clip chose 1, and it cost κ on the Neon clip).
     """
 
     switch_rate: float = 3.0
-    evidence_rate: float = 40.0
+    evidence_rate: float = 20.0
     llr_cap: float = 8.0
     smooth_s: float = 0.08
     tolerance_deg: float = 2.0
@@ -156,17 +167,18 @@ class DecisionParams:
     angle_cap: float = 8.0
     min_confidence: float = 0.6
     max_dt: float = 0.1
-    recalibrate_s: float = 2.0
+    recalibrate_s: float = 0.5
     recal_confidence: float = 0.95
     recal_margin: float = 0.5
     recal_max_deg: float = 6.0
+    hysteresis_nats: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("switch_rate", "evidence_rate", "llr_cap", "smooth_s", "emd_cap", "angle_cap", "max_dt"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        for name in ("tolerance_deg", "recalibrate_s", "recal_max_deg"):
+        for name in ("tolerance_deg", "recalibrate_s", "recal_max_deg", "hysteresis_nats"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be ≥ 0, got {v!r}")
@@ -212,16 +224,17 @@ class Evidence:
 
 
 # Fitted by benches/fit_decision.py on both real clips (hand and detector boxes of the Neon clip,
-# hand boxes of the PI clip; each under 17 calibration conditions: none, 2.5° and 5° in 8
-# directions) + the simulator's tuning participants (base seed 101). Held-out figures (fit on one
-# clip, scored on the other and on the evaluation seeds) are in docs/evaluation.md.
-# Units: weights per degree (angle cues) and per box diagonal (EMD); bias in nats.
+# hand boxes of the PI clip — its detector boxes hold the labelled people too rarely to teach
+# anything; each under 17 calibration conditions: none, 2.5° and 5° in 8 directions; tracks named
+# by evaluation_real.name_box) + the simulator's tuning participants (base seed 101). Held-out
+# figures (fit on one clip, scored on the other and on the evaluation seeds) are in
+# docs/evaluation.md. Units: weights per degree (angle cues) and per box diagonal (EMD); bias in nats.
 DEFAULT_EVIDENCE = Evidence(
-    weights=(-1.5260873069456262, -0.4812009742064744, 1.1760609432385896, -1.7665999041885343),
-    bias=3.337926570037029,
-    base_rate=0.5902858337705531,
+    weights=(-1.3919047341228477, -0.26313437605174805, 0.857661604078282, -2.0820523410629668),
+    bias=3.3637604001423784,
+    base_rate=0.599566937443475,
     source="benches/fit_decision.py: Neon clip (hand + detector boxes) + PI clip (hand boxes), 17 offset "
-           "conditions each, + simulator tuning seeds 101",
+           "conditions each, + simulator tuning seeds 101 (tracks named by evaluation_real.name_box)",
 )
 DEFAULT_PARAMS = DecisionParams()
 
@@ -328,6 +341,7 @@ class GazeFilter:
         self._geom: Geometry | None = None
         self._started = False
         self.last_cues: dict[int, tuple[float, ...]] = {}
+        self.output: int | None = None  # the state the decision names (hysteresis_nats)
 
     # ---------------------------------------------------------------------- per sample
     def _adopt(self, geom: Geometry) -> None:
@@ -375,7 +389,8 @@ class GazeFilter:
 
     def step(self, s: TraceStep) -> int | None:
         """One gaze sample: transition over the time since the previous one, then (for a usable
-        sample) the evidence of every object. Returns the state of highest posterior."""
+        sample) the evidence of every object. Returns the state the decision names: the state of
+        highest posterior, held against a challenger until it leads by ``hysteresis_nats``."""
         p = self.params
         self._adopt(s.geometry)
         post = self.posterior
@@ -423,7 +438,17 @@ class GazeFilter:
                 self._recalibrate(sx, sy, dt)
         else:
             self.last_cues = {}
-        return max(post, key=post.__getitem__)  # type: ignore[arg-type]
+        return self._choose()
+
+    def _choose(self) -> int | None:
+        post = self.posterior
+        best = max(post, key=post.__getitem__)
+        cur = self.output
+        h = self.params.hysteresis_nats
+        if best != cur and (h <= 0.0 or cur not in post or post[cur] <= 0.0
+                            or post[best] > post[cur] * math.exp(h)):
+            self.output = best
+        return self.output
 
     def _recalibrate(self, sx: float, sy: float, dt: float) -> None:
         p = self.params
@@ -632,7 +657,8 @@ class DecisionModel:
     def _decision(self, t: float, target: int | None = None) -> Decision:
         post = self.filter.posterior
         if target is None:
-            target = max(post, key=post.__getitem__) if post else None  # type: ignore[arg-type]
+            out = self.filter.output
+            target = out if out is not None and out in self._geom.ids else None
         dist = {k: 1.0 - post.get(k, 0.0) for k in self._geom.ids}
         return Decision(timestamp=t, target=target, distances=dist, method=self.method,
                         label=self._labels.get(target) if target is not None else None)
