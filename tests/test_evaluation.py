@@ -54,7 +54,7 @@ def test_eval_quick_writes_all_tables(tmp_path, capsys):
     obs = res["observing"]
     assert set(obs["kappa"]) == {"cup", "shuttle"}
     for o in ("cup", "shuttle"):
-        assert set(obs["kappa"][o]) == {"emd", "emd_px", "kl", "bhattacharyya", "fixation", "fixation_online", "hitscan"}
+        assert set(obs["kappa"][o]) == {"emd", "emd_px", "kl", "bhattacharyya", "fixation", "fixation_online", "hitscan", "model"}
         for m, ks in obs["kappa"][o].items():
             assert len(ks) == 1 and -1.0 <= ks[0] <= 1.0
         t = obs["table_i"][o]
@@ -67,6 +67,11 @@ def test_eval_quick_writes_all_tables(tmp_path, capsys):
     tab = inter["table_ii"]
     assert tab["attempts"] == 4
     assert tab["correct"] + tab["deletion_classification"] + tab["deletion_detection"] == tab["attempts"]
+    # The default (decision model) faces the same attempts through its own confirmer.
+    tab_m = inter["table_ii_model"]
+    assert tab_m["attempts"] == 4
+    assert tab_m["correct"] + tab_m["deletion_classification"] + tab_m["deletion_detection"] == tab_m["attempts"]
+    assert all(row["model"]["median"] == row["model"]["median"] for row in obs["kappa_summary"].values())  # not NaN
     assert res["real"] == {"skipped": "--no-real"}
     for png in ("kappa.png", "distances.png"):
         assert (tmp_path / png).stat().st_size > 5000

@@ -41,6 +41,7 @@ from gazeintent.apps.cli_args import existing_dir, float_range, nonneg_int, outp
 from gazeintent.apps.data_paths import DATA_HELP
 from gazeintent.apps.events import EventCounts, classify_events, table_i
 from gazeintent.method.hypothesis import HypothesisCache
+from gazeintent.method.decision import default_classifier
 from gazeintent.method.intent import DEFAULTS, MEASURE_DEFAULTS, GazeEMD
 from gazeintent.apps.scene import TABLE_LAYOUT, single_object_scene, table_scene
 from gazeintent.apps.simulate import (
@@ -72,7 +73,9 @@ log = logging.getLogger(__name__)
 # "fixation_online": the same detector run causally (confirms a fixation after 80 ms).
 # "emd_px": EMD on pixel distances (no normalisation by the box diagonal), with the parameters of
 # the best pixel row of the tuning table — to measure whether normalising helps.
-METHODS = ("emd", "emd_px", "kl", "bhattacharyya", "fixation", "fixation_online", "hitscan")
+# "model" is the package default (gazeintent.default_classifier): the decision model that must
+# not lose to the paper's EMD here either.
+METHODS = ("emd", "emd_px", "kl", "bhattacharyya", "fixation", "fixation_online", "hitscan", "model")
 EMD_PX = {"l": 2000, "k": 40, "bin_width": 7.93, "threshold": 37.1}
 TUNING_GRID: dict[str, list[Any]] = {"l": [500, 2000, 8000], "k": [40, 80], "bin_width": [0.025, 0.05, 0.1], "normalize": [True]}
 TUNING_GRID_2D: dict[str, list[Any]] = {"l": [8000], "k": [40, 80], "bin_width": [0.05, 0.1, 0.2], "normalize": [True]}
@@ -142,6 +145,8 @@ def default_classifiers(seed: int, rec: Recording | None = None, methods: Sequen
         out["fixation_online"] = FixationClassifier(camera())
     if "hitscan" in methods:
         out["hitscan"] = HitScanClassifier()
+    if "model" in methods:
+        out["model"] = default_classifier(camera(), seed=seed)
     return out
 
 
@@ -274,32 +279,47 @@ def match_selections(
     return out
 
 
+INTERACTION_METHODS = ("emd", "model")
+
+
 def interaction_experiment(cfg: EvalConfig, progress: bool = True) -> dict[str, Any]:
-    """Experiment 2: select objects with the eye gesture through GazeEMD + GestureConfirmer."""
+    """Experiment 2: select objects with the eye gesture, through the paper's GazeEMD and through
+    the package default (the decision model), each followed by its own GestureConfirmer.
+    ``table_ii`` is the paper's method; ``table_ii_model`` the default."""
     try:
         from gazeintent.method.gesture import GestureConfirmer
     except ImportError as exc:  # pragma: no cover - only while the module is missing
         return {"skipped": f"gazeintent.method.gesture not available: {exc}"}
     scene = table_scene()
     ids = [o.object_id for o in scene.objects]
-    total = {"attempts": 0, "correct": 0, "deletion_classification": 0, "deletion_detection": 0, "insertions": 0}
+    keys = ("attempts", "correct", "deletion_classification", "deletion_detection", "insertions")
+    totals = {meth: dict.fromkeys(keys, 0) for meth in INTERACTION_METHODS}
     per_participant = []
     for p in tqdm(range(cfg.participants), desc="interaction", disable=not progress, unit="participant"):
         ps = participant_seed(cfg.seed, p)
         rng = np.random.default_rng([ps, 77])
         script, intended = interaction_script(ids, cfg.attempts, rng)
         rec = simulate(scene, script, make_participant(ps * 10 + 9, duration_hint=cfg.attempts * 4.0))
-        res = run_recording(rec, {"emd": GazeEMD(seed=ps)}, confirmers={"emd": GestureConfirmer()})
-        selections = res["emd"].selections
-        m = match_selections(selections, rec.closures)
-        m["closure_durations_s"] = [round(b - a, 3) for a, b, _ in rec.closures]  # type: ignore[assignment]
-        per_participant.append(m)
-        for key in total:
-            total[key] += m[key]
-    made = total["correct"] + total["deletion_classification"]
+        classifiers: dict[str, Classifier] = {"emd": GazeEMD(seed=ps), "model": default_classifier(camera(), seed=ps)}
+        res = run_recording(rec, classifiers, confirmers={meth: GestureConfirmer() for meth in INTERACTION_METHODS})
+        row: dict[str, Any] = {}
+        for meth in INTERACTION_METHODS:
+            m = match_selections(res[meth].selections, rec.closures)
+            for key in keys:
+                totals[meth][key] += m[key]
+            row[meth] = m
+        row["closure_durations_s"] = [round(b - a, 3) for a, b, _ in rec.closures]
+        per_participant.append(row)
+
+    def accuracy(total: dict[str, int]) -> float:
+        made = total["correct"] + total["deletion_classification"]
+        return (total["correct"] / made) if made else math.nan
+
     return {
-        "table_ii": total,
-        "accuracy_within_predictions": (total["correct"] / made) if made else math.nan,
+        "table_ii": totals["emd"],
+        "accuracy_within_predictions": accuracy(totals["emd"]),
+        "table_ii_model": totals["model"],
+        "accuracy_within_predictions_model": accuracy(totals["model"]),
         "per_participant": per_participant,
     }
 
@@ -415,6 +435,11 @@ def _print_summary(res: dict[str, Any]) -> None:
         print(f"\nInteraction — {t['attempts']} attempts: correct {t['correct']}, deletion(classification) "
               f"{t['deletion_classification']}, deletion(detection) {t['deletion_detection']}, insertions {t['insertions']}; "
               f"accuracy within predictions {100 * inter['accuracy_within_predictions']:.1f} %")
+        if "table_ii_model" in inter:
+            t = inter["table_ii_model"]
+            print(f"  the default (decision model): correct {t['correct']}, deletion(classification) "
+                  f"{t['deletion_classification']}, deletion(detection) {t['deletion_detection']}, insertions "
+                  f"{t['insertions']}; accuracy within predictions {100 * inter['accuracy_within_predictions_model']:.1f} %")
     else:
         print(f"\nInteraction skipped: {inter.get('skipped')}")
     _print_real(res)
@@ -451,13 +476,17 @@ def results_markdown(res: dict[str, Any]) -> str:
             out.append(f"| {o} | {m} | {p['correct']:.1f} | {algo} | {p['deletion_bbox']:.1f} | {p['deletion_saccade']:.1f} | {row[m]['counts']['total']} |")
     inter = res.get("interaction", {})
     if "table_ii" in inter:
-        t = inter["table_ii"]
-        out += ["", "**Table II** — Interaction (sum over participants)", "", "| | events |", "|---|---|",
-                f"| attempts | {t['attempts']} |", f"| correct | {t['correct']} |",
-                f"| deletion (classification) | {t['deletion_classification']} |",
-                f"| deletion (detection: gesture missed) | {t['deletion_detection']} |",
-                f"| insertions (unintended selections) | {t['insertions']} |",
-                f"| accuracy within predictions | {100 * inter['accuracy_within_predictions']:.1f} % |"]
+        cols = [("EMD (paper)", inter["table_ii"], inter["accuracy_within_predictions"])]
+        if "table_ii_model" in inter:
+            cols.append(("decision model (default)", inter["table_ii_model"], inter["accuracy_within_predictions_model"]))
+        out += ["", "**Table II** — Interaction (sum over participants)", "",
+                "| | " + " | ".join(c[0] for c in cols) + " |", "|---" * (len(cols) + 1) + "|"]
+        for key, what in (("attempts", "attempts"), ("correct", "correct"),
+                          ("deletion_classification", "deletion (classification)"),
+                          ("deletion_detection", "deletion (detection: gesture missed)"),
+                          ("insertions", "insertions (unintended selections)")):
+            out.append(f"| {what} | " + " | ".join(str(c[1][key]) for c in cols) + " |")
+        out.append("| accuracy within predictions | " + " | ".join(f"{100 * c[2]:.1f} %" for c in cols) + " |")
     if real:
         out += ["", real]
     return "\n".join(out)
