@@ -19,13 +19,13 @@ from gazeintent._core import (  # the kernel API, documented in _core.pyi
     emd_batch,
     kl_divergence,
     nearest,
-    sample_hypothetic_gaze,
     saliency_vsf,
+    sample_hypothetic_gaze,
     signature,
 )
 from gazeintent.method.classifiers import make_classifier
-from gazeintent.method.gesture import GestureConfig, GestureConfirmer
 from gazeintent.method.decision import DecisionModel, default_classifier
+from gazeintent.method.gesture import GestureConfig, GestureConfirmer
 from gazeintent.method.intent import GazeEMD, GazeEMDConfig
 from gazeintent.method.pipeline import Pipeline, Step, TrackedFrame
 from gazeintent.method.types import (

@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "CameraIntrinsics",
@@ -239,7 +240,8 @@ class CameraIntrinsics:
         """Pixels → unit viewing rays in the camera frame, shape (N, 3) (z forward, y down)."""
         xu, yu = self.undistort_normalized(np.asarray(x), np.asarray(y))
         rays = np.stack([xu, yu, np.ones_like(xu)], axis=1)
-        return rays / np.linalg.norm(rays, axis=1, keepdims=True)
+        norms: npt.NDArray[np.float64] = np.linalg.norm(rays, axis=1, keepdims=True)
+        return rays / norms
 
     def angle_between(
         self,
@@ -260,7 +262,8 @@ def ray_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle in degrees between unit vectors, row by row (atan2 form: accurate for tiny angles)."""
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
     dot = np.sum(a * b, axis=-1)
-    return np.degrees(np.arctan2(cross, dot))
+    angle: npt.NDArray[np.float64] = np.degrees(np.arctan2(cross, dot))
+    return angle
 
 
 # Pupil Capture's default for "Pupil Cam1 ID2" at (1280, 720), cam_type "radial".

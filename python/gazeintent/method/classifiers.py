@@ -22,19 +22,23 @@ recording beforehand and is built by the evaluations themselves
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.decision import DecisionModel
 from gazeintent.method.pipeline import Classifier
 
+if TYPE_CHECKING:
+    from gazeintent.method.intent import Measure, SignatureKind
+
 __all__ = ["METHODS", "make_classifier", "register"]
 
 
-def _gazeemd(measure: str, signature: str = "radial") -> Callable[[CameraIntrinsics | None, int], Classifier]:
+def _gazeemd(measure: Measure, signature: SignatureKind = "radial") -> Callable[[CameraIntrinsics | None, int], Classifier]:
     def make(camera: CameraIntrinsics | None, seed: int) -> Classifier:
         from gazeintent.method.intent import GazeEMD
 
-        return GazeEMD(measure=measure, signature=signature, seed=seed)  # type: ignore[arg-type]
+        return GazeEMD(measure=measure, signature=signature, seed=seed)
 
     return make
 
@@ -54,7 +58,7 @@ def _hitscan(run_length: int) -> Callable[[CameraIntrinsics | None, int], Classi
 
         clf = HitScanClassifier(run_length=run_length)
         if run_length == 1:
-            clf.method = "inbox"  # type: ignore[misc]
+            clf.method = "inbox"
         return clf
 
     return make

@@ -55,7 +55,9 @@ class Classifier(Protocol):
     at the newest sample. ``method`` names the method in decisions and reports.
     """
 
-    method: str
+    # Read-only: GazeEMD derives its name from the measure and signature (a property).
+    @property
+    def method(self) -> str: ...
 
     def update(
         self,

@@ -20,10 +20,10 @@ import bisect
 import math
 from collections.abc import Sequence
 
-from gazeintent.method.baselines.hitscan import HitScanClassifier
-from gazeintent.method.baselines.fixation import Fixation, FixationParams, OnlineFixationDetector
-from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.baselines._common import GazeInput, ObjectsInForce, box_containing, label_of
+from gazeintent.method.baselines.fixation import Fixation, FixationParams, OnlineFixationDetector
+from gazeintent.method.baselines.hitscan import HitScanClassifier
+from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.types import Decision, Detection, EyeEvent, Frame, GazeSample
 
 __all__ = ["FixationClassifier", "OfflineFixationClassifier", "HitScanClassifier"]
