@@ -82,20 +82,12 @@ def signature(
     Raises ValueError on empty input, NaN/inf, or ``bin_width <= 0``.
     """
 
+# A stub's overloads have no implementation signature; the docstring sits on the first one.
 @overload
 def emd(
     pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
     cost: _ArrayIn | None = None, return_flow: Literal[False] = False,
-) -> float: ...
-@overload
-def emd(
-    pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
-    cost: _ArrayIn | None = None, return_flow: Literal[True],
-) -> tuple[float, _F]: ...
-def emd(
-    pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
-    cost: _ArrayIn | None = None, return_flow: bool = False,
-) -> float | tuple[float, _F]:
+) -> float:
     """Earth Mover's Distance by the transportation simplex (exact LP optimum, float64).
 
     pos (m,) or (m, d) with |x-y| / Euclidean ground distance, or ``cost`` (m, n) (positions may
@@ -104,6 +96,11 @@ def emd(
     ValueError on bad shapes, NaN/inf, negative weights, all-zero signatures, or total masses
     differing by more than 1e6×; TypeError on unsupported dtypes (float32/int are converted).
     """
+@overload
+def emd(
+    pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
+    cost: _ArrayIn | None = None, return_flow: Literal[True],
+) -> tuple[float, _F]: ...
 
 def emd_1d(pos_a: _ArrayIn, w_a: _ArrayIn, pos_b: _ArrayIn, w_b: _ArrayIn) -> float:
     """Exact 1-D EMD of equal-mass signatures (L1 distance between the CDFs / mass).
