@@ -322,7 +322,7 @@ class _CvEncoder:
     def __init__(self, path: Path, width: int, height: int, fps: float) -> None:
         import cv2
 
-        self._w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+        self._w = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (width, height))
         if not self._w.isOpened():
             raise RuntimeError(f"OpenCV cannot write mp4v to {path}")
 
@@ -435,7 +435,7 @@ class VideoSink:
             try:
                 img = item.image
                 h, w = img.shape[:2]
-                if self._enc is None:
+                if self._size is None:  # the first frame: open the encoder at its size
                     self._enc, self._size = self._open(w, h), (w, h)
                 if (w, h) != self._size:
                     img = cv2.resize(img, self._size)  # a size change mid-stream: keep the first size

@@ -126,7 +126,7 @@ class CameraIntrinsics:
         """The 3×3 camera matrix K."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    def normalized_to_pixels(self, nx: np.ndarray, ny: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def normalized_to_pixels(self, nx: np.ndarray | float, ny: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Pupil's normalised gaze (origin bottom-left, [0, 1]) → pixels (origin top-left)."""
         nxa, nya = _as_points(nx, ny)
         return nxa * self.width, (1.0 - nya) * self.height

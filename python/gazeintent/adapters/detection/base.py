@@ -69,7 +69,8 @@ def check_bgr_image(image: object) -> np.ndarray:
         raise ValueError(
             f"image must be H×W×3 (BGR colour), got shape {image.shape}"
             + (" — a grey image; convert with cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)" if image.ndim == 2 else "")
-            + (" — 4 channels; drop alpha with cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)" if image.ndim == 3 and image.shape[2] == 4 else "")
+            + (" — 4 channels; drop alpha with cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)"
+               if image.ndim == 3 and image.shape[2] == 4 else "")
         )
     if image.dtype != np.uint8:
         raise ValueError(f"image must be uint8 (0..255), got dtype {image.dtype}")

@@ -33,9 +33,12 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar, overload
 
 import numpy as np
 
+if TYPE_CHECKING:
+    import onnx
 
 __all__ = [
     "CfgSection",
@@ -47,6 +50,8 @@ __all__ = [
     "convert_darknet",
     "build_onnx",
 ]
+
+_Num = TypeVar("_Num", int, float)  # the element type of CfgSection.get_list
 
 OPSET = 13
 
@@ -89,7 +94,11 @@ class CfgSection:
         except ValueError:
             raise DarknetError(f"[{self.name}] at line {self.line}: {key}={self.options[key]!r} is not a number") from None
 
-    def get_list(self, key: str, kind: type = int) -> list:
+    @overload
+    def get_list(self, key: str) -> list[int]: ...
+    @overload
+    def get_list(self, key: str, kind: type[_Num]) -> list[_Num]: ...
+    def get_list(self, key: str, kind: type[_Num] = int) -> list[_Num]:
         """Comma-separated option ``key`` as a list of ``kind`` (empty if absent)."""
         raw = self.options.get(key, "").strip()
         if not raw:
@@ -161,7 +170,9 @@ def _walk(sections: Sequence[CfgSection], width: int, height: int) -> list[_Laye
             pad = size // 2 if sec.get_int("pad", 0) else sec.get_int("padding", 0)
             groups = sec.get_int("groups", 1)
             if c % groups or filters % groups:
-                raise DarknetError(f"[convolutional] at line {sec.line}: groups={groups} does not divide channels {c} / filters {filters}")
+                raise DarknetError(
+                    f"[convolutional] at line {sec.line}: groups={groups} does not divide channels {c} / filters {filters}"
+                )
             h, w = (h + 2 * pad - size) // stride + 1, (w + 2 * pad - size) // stride + 1
             c = filters
             layers.append(_Layer(sec, c, h, w, [prev]))
@@ -181,12 +192,15 @@ def _walk(sections: Sequence[CfgSection], width: int, height: int) -> list[_Laye
             layers.append(_Layer(sec, c, h, w, refs))
         elif sec.name == "shortcut":
             if len(sec.get_list("from", int)) != 1:
-                raise DarknetError(f"[shortcut] at line {sec.line}: exactly one from= layer is supported, got {sec.options.get('from')!r}")
+                raise DarknetError(
+                    f"[shortcut] at line {sec.line}: exactly one from= layer is supported, got {sec.options.get('from')!r}"
+                )
             (j,) = _route_inputs(CfgSection(sec.name, {"layers": sec.options.get("from", "")}, sec.line), i, len(layers))
             other = layers[j]
             if (other.c, other.h, other.w) != (c, h, w):
                 raise DarknetError(
-                    f"[shortcut] at line {sec.line}: from-layer shape {(other.c, other.h, other.w)} != {(c, h, w)} (not supported)"
+                    f"[shortcut] at line {sec.line}: from-layer shape {(other.c, other.h, other.w)} != {(c, h, w)} "
+                    "(not supported)"
                 )
             layers.append(_Layer(sec, c, h, w, [prev, j]))
         elif sec.name == "upsample":
@@ -279,8 +293,8 @@ class _GraphBuilder:
         from onnx import helper, numpy_helper
 
         self.helper, self.numpy_helper = helper, numpy_helper
-        self.nodes: list = []
-        self.inits: list = []
+        self.nodes: list[onnx.NodeProto] = []
+        self.inits: list[onnx.TensorProto] = []
         self._n = 0
 
     def name(self, base: str) -> str:
@@ -292,7 +306,7 @@ class _GraphBuilder:
         self.inits.append(self.numpy_helper.from_array(np.asarray(array), n))
         return n
 
-    def node(self, op: str, inputs: list[str], base: str, **attrs: object) -> str:
+    def node(self, op: str, inputs: list[str], base: str, **attrs: Any) -> str:  # ONNX attributes: ints, floats, lists, str
         out = self.name(base)
         self.nodes.append(self.helper.make_node(op, inputs, [out], name=out, **attrs))
         return out
@@ -321,7 +335,7 @@ def build_onnx(
     height: int,
     names: Sequence[str] | None = None,
     header: dict[str, int] | None = None,
-) -> object:
+) -> onnx.ModelProto:
     """Build the ONNX ``ModelProto`` of a parsed cfg with the given float32 weights body."""
     from onnx import TensorProto, checker, helper
 
@@ -330,8 +344,8 @@ def build_onnx(
     layers = _walk(sections, width, height)
     g = _GraphBuilder()
     outputs: list[str] = []  # tensor name of each layer's output
-    heads: list[dict] = []
-    graph_outputs: list = []
+    heads: list[dict[str, Any]] = []  # JSON-ready descriptions of the detection heads
+    graph_outputs: list[onnx.ValueInfoProto] = []
     offset = 0
 
     def take(n: int) -> np.ndarray:
@@ -355,15 +369,15 @@ def build_onnx(
             bias = take(filters).astype(np.float64)
             if bn:
                 scales, mean, var = (take(filters).astype(np.float64) for _ in range(3))
-            w = take(nweights).astype(np.float64).reshape(filters, in_c // groups, size, size)
+            kernel = take(nweights).astype(np.float64).reshape(filters, in_c // groups, size, size)
             if bn:
                 # darknet normalize_cpu: (x - mean) / (sqrt(var) + .000001), then * scale + bias
                 k = scales / (np.sqrt(var) + 1e-6)
-                w = w * k[:, None, None, None]
+                kernel = kernel * k[:, None, None, None]
                 bias = bias - mean * k
             y = g.node(
                 "Conv",
-                [src[0], g.const(w.astype(np.float32), "W"), g.const(bias.astype(np.float32), "B")],
+                [src[0], g.const(kernel.astype(np.float32), "W"), g.const(bias.astype(np.float32), "B")],
                 "conv",
                 kernel_shape=[size, size],
                 strides=[stride, stride],
@@ -379,29 +393,30 @@ def build_onnx(
                 y = src[0]
             else:
                 # ONNX pads with -inf for MaxPool, which is darknet's "skip out-of-range cells".
-                y = g.node("MaxPool", src, "maxpool", kernel_shape=[size, size], strides=[stride, stride], pads=[before, before, after, after])
+                y = g.node("MaxPool", src, "maxpool", kernel_shape=[size, size], strides=[stride, stride],
+                           pads=[before, before, after, after])
         elif sec.name == "route":
             groups, gid = sec.get_int("groups", 1), sec.get_int("group_id", 0)
             parts = []
-            for j, s in zip(layer.inputs, src):
+            for j, part in zip(layer.inputs, src):
                 if groups > 1:
                     cj = layers[j].c // groups
-                    s = g.node(
+                    part = g.node(
                         "Slice",
-                        [s, g.const(np.array([gid * cj], np.int64), "st"), g.const(np.array([(gid + 1) * cj], np.int64), "en"),
+                        [part, g.const(np.array([gid * cj], np.int64), "st"), g.const(np.array([(gid + 1) * cj], np.int64), "en"),
                          g.const(np.array([1], np.int64), "ax")],
                         "group",
                     )
-                parts.append(s)
+                parts.append(part)
             y = parts[0] if len(parts) == 1 else g.node("Concat", parts, "route", axis=1)
         elif sec.name == "shortcut":
             y = g.node("Add", src, "shortcut")
             y = _activation(g, y, sec.options.get("activation", "linear"), where)
         elif sec.name == "upsample":
-            s = float(sec.get_int("stride", 2))
+            scale = float(sec.get_int("stride", 2))
             y = g.node(
                 "Resize",
-                [src[0], g.const(np.zeros(0, np.float32), "roi"), g.const(np.array([1, 1, s, s], np.float32), "scales")],
+                [src[0], g.const(np.zeros(0, np.float32), "roi"), g.const(np.array([1, 1, scale, scale], np.float32), "scales")],
                 "upsample",
                 mode="nearest",
                 coordinate_transformation_mode="asymmetric",
@@ -465,7 +480,7 @@ def build_onnx(
     return model
 
 
-def _head_description(sec: CfgSection, layer: _Layer, index: int, width: int, height: int) -> dict:
+def _head_description(sec: CfgSection, layer: _Layer, index: int, width: int, height: int) -> dict[str, Any]:
     classes = sec.get_int("classes", 20)
     anchors_flat = sec.get_list("anchors", float)
     if len(anchors_flat) % 2:
@@ -478,7 +493,8 @@ def _head_description(sec: CfgSection, layer: _Layer, index: int, width: int, he
         if len(anchors) != num:
             raise DarknetError(f"[region] at line {sec.line}: num={num} but {len(anchors)} anchors")
         expect = num * (5 + classes)
-        desc = {"type": "region", "anchors": anchors, "softmax": bool(sec.get_int("softmax", 0)), "mask": list(range(num))}
+        desc: dict[str, Any] = {"type": "region", "anchors": anchors, "softmax": bool(sec.get_int("softmax", 0)),
+                                "mask": list(range(num))}
     else:
         mask = sec.get_list("mask", int) or list(range(len(anchors)))
         if any(not 0 <= m < len(anchors) for m in mask):

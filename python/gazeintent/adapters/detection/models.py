@@ -18,8 +18,12 @@ import tarfile
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gazeintent.adapters.detection.coco import COCO_NAMES, DARKNET_ALIASES
+
+if TYPE_CHECKING:
+    from gazeintent.adapters.detection.yolo import YoloOnnx
 
 __all__ = [
     "ModelUnavailableError",
@@ -187,7 +191,7 @@ def load_default_detector(
     classes: Iterable[str | int] | None = None,
     input_size: int = DEFAULT_INPUT_SIZE,
     **kwargs: object,
-) -> "YoloOnnx":  # noqa: F821
+) -> YoloOnnx:
     """A :class:`~gazeintent.adapters.detection.yolo.YoloOnnx` on the cached default model.
 
     Does not download: raises :class:`ModelUnavailableError` telling to run
@@ -211,7 +215,7 @@ def load_or_fetch_default_detector(
     input_size: int = DEFAULT_INPUT_SIZE,
     progress: bool = True,
     **kwargs: object,
-) -> "YoloOnnx":  # noqa: F821
+) -> YoloOnnx:
     """Like :func:`load_default_detector`, but fetches and converts the model first if it is not cached.
 
     What the demo uses on first run: with ``progress`` it says, in one line before the download,

@@ -194,7 +194,8 @@ def detections_to_detection2d_array(
                                score=float(d.score)),
                  pose=pose)
         bbox = ns("vision_msgs/msg/BoundingBox2D",
-                  center=ns("vision_msgs/msg/Pose2D", position=ns("vision_msgs/msg/Point2D", x=float(cx), y=float(cy)), theta=0.0),
+                  center=ns("vision_msgs/msg/Pose2D",
+                            position=ns("vision_msgs/msg/Point2D", x=float(cx), y=float(cy)), theta=0.0),
                   size_x=float(d.width), size_y=float(d.height))
         out.append(ns("vision_msgs/msg/Detection2D", header=header, results=[hyp], bbox=bbox,
                       id="" if d.track_id is None else str(d.track_id)))

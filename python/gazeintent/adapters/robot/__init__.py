@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from gazeintent.adapters.robot.config import PickConfig, PickConfigError, load_pick_config, parse_pick_config
 from gazeintent.adapters.robot.executor import PickExecutor, PickResult, PickStatus
-from gazeintent.adapters.robot.link import LinkError, LinkTopics, RobotLink, UR_JOINT_NAMES, make_link, use_loopback
+from gazeintent.adapters.robot.link import UR_JOINT_NAMES, LinkError, LinkTopics, RobotLink, make_link, use_loopback
 
 __all__ = [
     "RobotLink",

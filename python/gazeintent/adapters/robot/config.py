@@ -130,7 +130,9 @@ def _no_unknown(table: Mapping[str, Any], allowed: set[str], where: str) -> None
         raise PickConfigError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(sorted(allowed))}")
 
 
-def check_within_limits(positions: Sequence[float], joint_names: Sequence[str], limits: Mapping[str, JointLimit], where: str) -> None:
+def check_within_limits(
+    positions: Sequence[float], joint_names: Sequence[str], limits: Mapping[str, JointLimit], where: str
+) -> None:
     """Raise :class:`PickConfigError` if any position is outside its joint's [min, max]."""
     for name, q in zip(joint_names, positions):
         lim = limits[name]
@@ -168,7 +170,8 @@ def _waypoints(raw: Any, where: str, joint_names: tuple[str, ...], limits: Mappi
             raise PickConfigError(f"{w}.positions: expected a list of numbers")
         if len(pos_raw) != len(joint_names):
             raise PickConfigError(
-                f"{w}.positions: expected {len(joint_names)} positions (one per joint: {', '.join(joint_names)}), got {len(pos_raw)}"
+                f"{w}.positions: expected {len(joint_names)} positions (one per joint: {', '.join(joint_names)}), "
+                f"got {len(pos_raw)}"
             )
         positions = tuple(_number(v, f"{w}.positions[{j}]") for j, v in enumerate(pos_raw))
         t = _number(tab["time_from_start"], f"{w}.time_from_start")
@@ -231,7 +234,8 @@ def parse_pick_config(data: Mapping[str, Any], source: str = "<dict>") -> PickCo
         approach = _waypoints(tab["approach"], f"{w}.approach", joint_names, limits)
         retreat = _waypoints(tab["retreat"], f"{w}.retreat", joint_names, limits)
         # The retreat starts where the approach ended.
-        check_velocity(approach[-1].positions, retreat[0].positions, retreat[0].time_from_start, joint_names, limits, f"{w}.retreat[0]")
+        check_velocity(approach[-1].positions, retreat[0].positions, retreat[0].time_from_start, joint_names, limits,
+                       f"{w}.retreat[0]")
         objects[str(label)] = ObjectProfile(
             label=str(label),
             approach=approach,

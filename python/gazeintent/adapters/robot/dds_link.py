@@ -42,8 +42,8 @@ from gazeintent.adapters.robot.link import (
     LinkError,
     LinkTopics,
     RobotLink,
-    detections_callback,
     dds_topic_name,
+    detections_callback,
     ros_domain_id,
 )
 

@@ -434,9 +434,10 @@ class PickExecutor:
                 return
             if now > give_up:
                 worst = max(range(len(errors)), key=errors.__getitem__) if errors else 0
-                raise _Abort(PickStatus.ABORTED, f"did not reach the final waypoint within {cfg.settle_timeout_s} s after its "
-                                                f"time: {cfg.joint_names[worst]} is {errors[worst] if errors else math.nan:.4f} rad off "
-                                                f"(goal_tolerance {cfg.goal_tolerance})")
+                raise _Abort(PickStatus.ABORTED,
+                             f"did not reach the final waypoint within {cfg.settle_timeout_s} s after its time: "
+                             f"{cfg.joint_names[worst]} is {errors[worst] if errors else math.nan:.4f} rad off "
+                             f"(goal_tolerance {cfg.goal_tolerance})")
             time.sleep(_POLL_S)
 
     def _hold(self) -> None:

@@ -8,6 +8,7 @@ names are identical by construction) and spins the node on a background executor
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import threading
 from typing import Any
@@ -28,7 +29,7 @@ __all__ = ["RclpyLink", "to_ros", "from_ros"]
 try:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 except ImportError as exc:  # pragma: no cover - exercised only without ROS
     raise LinkError("rclpy is not importable: source a ROS 2 install or use the 'dds' backend") from exc
 
@@ -51,13 +52,13 @@ def to_ros(sample: Any) -> Any:
     return out
 
 
-def from_ros(msg: Any, cls: type) -> Any:
+def from_ros(msg: Any, cls: type[Any]) -> Any:
     """An rclpy message → our IdlStruct class ``cls`` (recursively, by field name)."""
     import typing
 
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}
-    for name in cls.__dataclass_fields__:
+    for name in (f.name for f in dataclasses.fields(cls)):
         value = getattr(msg, name)
         hint = hints[name]
         args = typing.get_args(hint)  # Sequence[X] for sequences and arrays (annotations stripped)

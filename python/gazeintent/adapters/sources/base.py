@@ -23,7 +23,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Literal, Union
+from typing import Literal
 
 from gazeintent.method.types import EyeEvent, Frame, GazeSample
 
@@ -39,7 +39,7 @@ __all__ = [
     "item_kind",
 ]
 
-Item = Union[Frame, GazeSample, EyeEvent]
+Item = Frame | GazeSample | EyeEvent
 
 log = logging.getLogger(__name__)
 

@@ -40,11 +40,11 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
-from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.adapters.sources.base import (
     DropCounter,
     EndOfStream,
@@ -57,6 +57,7 @@ from gazeintent.adapters.sources.base import (
     item_kind,
     merge_streams,
 )
+from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.types import EyeEvent, EyeEventKind, Frame, GazeSample
 
 __all__ = [
@@ -305,7 +306,7 @@ class NeonRecording(ReplaySource):
         self._videos: list[_PartVideo] = []
         self._frame_part = np.zeros(0, dtype=np.int64)
         self._frame_offset = np.zeros(1, dtype=np.int64)
-        self.frame_timestamps = np.zeros(0, dtype=np.float64)
+        self.frame_timestamps: npt.NDArray[np.float64] = np.zeros(0, dtype=np.float64)
         self.frame_size: tuple[int, int] | None = None
         self._load_scene()
         frame_items: list[tuple[float, Callable[[], Frame]]] = []
@@ -336,7 +337,8 @@ class NeonRecording(ReplaySource):
             return np.ones(len(gaze_ns))
         if not np.array_equal(np.asarray(worn.time), gaze_ns):
             worn = worn.sample(gaze_ns, method="nearest")
-        return (np.asarray(worn.worn) != 0).astype(np.float64)
+        flags: npt.NDArray[np.float64] = (np.asarray(worn.worn) != 0).astype(np.float64)
+        return flags
 
     def _fixations(self) -> list[NeonFixation]:
         fx = self._optional("fixations")
@@ -373,7 +375,7 @@ class NeonRecording(ReplaySource):
         self._videos = [_PartVideo(Path(str(r.source)), n) for r, n in zip(readers, counts)]
         self._frame_part = np.repeat(np.arange(len(counts)), counts)
         self._frame_offset = np.concatenate([[0], np.cumsum(counts)])
-        self.frame_timestamps = t_ns * 1e-9
+        self.frame_timestamps = t_ns.astype(np.float64) * 1e-9
         self.frame_size = (int(scene.width), int(scene.height))
 
     @property
@@ -398,6 +400,15 @@ class NeonRecording(ReplaySource):
         for v in self._videos:
             v.release()
         self.native.close()
+
+
+class _RealtimeGaze(Protocol):
+    """What :class:`NeonRealtime` reads of a gaze datum of ``pupil_labs.realtime_api`` (untyped);
+    ``worn`` and the eyelid apertures are read with ``getattr`` as not every device sends them."""
+
+    timestamp_unix_seconds: float
+    x: float
+    y: float
 
 
 class NeonRealtime(GazeSource):
@@ -444,10 +455,10 @@ class NeonRealtime(GazeSource):
         except queue.Full:
             self._drops.drop("queue_full", "consumer too slow")
 
-    def _gaze_items(self, gaze: object) -> None:
-        ts = float(getattr(gaze, "timestamp_unix_seconds"))
+    def _gaze_items(self, gaze: _RealtimeGaze) -> None:
+        ts = float(gaze.timestamp_unix_seconds)
         worn = bool(getattr(gaze, "worn", True))
-        self._put(GazeSample(ts, float(getattr(gaze, "x")), float(getattr(gaze, "y")), 1.0 if worn else 0.0))
+        self._put(GazeSample(ts, float(gaze.x), float(gaze.y), 1.0 if worn else 0.0))
         left = getattr(gaze, "eyelid_aperture_left", None)
         right = getattr(gaze, "eyelid_aperture_right", None)
         if left is not None and right is not None:

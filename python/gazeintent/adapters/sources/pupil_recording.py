@@ -14,12 +14,16 @@ import csv
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gazeintent.adapters.sources.base import ReplaySource, check_sorted, merge_streams
 from gazeintent.adapters.sources.coords import check_frame_size, norm_to_pixel
 from gazeintent.method.types import EyeEvent, EyeEventKind, Frame, GazeSample
+
+if TYPE_CHECKING:
+    import cv2
 
 __all__ = ["PupilRecording", "PupilGazeRow", "PupilBlink", "PupilFixation", "read_gaze_positions",
            "read_blinks", "read_fixations"]
@@ -208,7 +212,7 @@ class _SequentialVideo:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self._cap = None
+        self._cap: cv2.VideoCapture | None = None
         self._next = 0
 
     def loader(self, index: int, timestamp: float) -> Callable[[], Frame]:
