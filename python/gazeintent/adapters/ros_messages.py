@@ -62,7 +62,7 @@ def register_detector_msgs(typestore: Any) -> Any:
     """Register every definition of :data:`MSG_DEFS` in a rosbags typestore; return it."""
     from rosbags.typesys import get_types_from_msg
 
-    types: dict = {}
+    types: dict[str, Any] = {}
     for name, text in MSG_DEFS.items():
         types.update(get_types_from_msg(text, name))
     typestore.register(types)

@@ -22,6 +22,14 @@ from typing import Any
 
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl import types as t
+
+if typing.TYPE_CHECKING:
+    # cyclonedds builds ``t.sequence[T]`` and ``t.array[T, n]`` at run time (``__class_getitem__``)
+    # as ``Annotated[Sequence[T], <its sequence/array marker>]``, which a type checker cannot
+    # evaluate; to it a sequence field is the ``Sequence[T]`` it is.
+    from collections.abc import Sequence as sequence
+else:
+    sequence = t.sequence
 from gazeintent.adapters.ros_messages import MSG_DEFS
 
 __all__ = [
@@ -137,7 +145,9 @@ class PoseWithCovariance(IdlStruct, typename="geometry_msgs.msg.dds_.PoseWithCov
     """geometry_msgs/PoseWithCovariance: a pose and its row-major 6×6 covariance."""
 
     pose: Pose = field(default_factory=Pose)
-    covariance: t.array[t.float64, 36] = field(default_factory=lambda: [0.0] * 36)
+    # What t.array[t.float64, 36] evaluates to, spelled out so that a type checker can read it.
+    covariance: typing.Annotated[typing.Sequence[t.float64], t.array(t.float64, 36)] = field(
+        default_factory=lambda: [0.0] * 36)
 
 
 @dataclass
@@ -198,7 +208,7 @@ class Detection2D(IdlStruct, typename="vision_msgs.msg.dds_.Detection2D_"):
     """vision_msgs/Detection2D (4.x): hypotheses, box and a tracking ``id`` string."""
 
     header: Header = field(default_factory=Header)
-    results: t.sequence[ObjectHypothesisWithPose] = field(default_factory=list)
+    results: sequence[ObjectHypothesisWithPose] = field(default_factory=list)
     bbox: BoundingBox2D = field(default_factory=BoundingBox2D)
     id: str = ""
 
@@ -208,7 +218,7 @@ class Detection2DArray(IdlStruct, typename="vision_msgs.msg.dds_.Detection2DArra
     """vision_msgs/Detection2DArray: what ROS 2 detector nodes publish per image."""
 
     header: Header = field(default_factory=Header)
-    detections: t.sequence[Detection2D] = field(default_factory=list)
+    detections: sequence[Detection2D] = field(default_factory=list)
 
 
 # --- trajectory_msgs / sensor_msgs ---------------------------------------------------------------
@@ -218,10 +228,10 @@ class Detection2DArray(IdlStruct, typename="vision_msgs.msg.dds_.Detection2DArra
 class JointTrajectoryPoint(IdlStruct, typename="trajectory_msgs.msg.dds_.JointTrajectoryPoint_"):
     """trajectory_msgs/JointTrajectoryPoint: positions (rad) reached at ``time_from_start``."""
 
-    positions: t.sequence[t.float64] = field(default_factory=list)
-    velocities: t.sequence[t.float64] = field(default_factory=list)
-    accelerations: t.sequence[t.float64] = field(default_factory=list)
-    effort: t.sequence[t.float64] = field(default_factory=list)
+    positions: sequence[t.float64] = field(default_factory=list)
+    velocities: sequence[t.float64] = field(default_factory=list)
+    accelerations: sequence[t.float64] = field(default_factory=list)
+    effort: sequence[t.float64] = field(default_factory=list)
     time_from_start: Duration = field(default_factory=Duration)
 
 
@@ -230,8 +240,8 @@ class JointTrajectory(IdlStruct, typename="trajectory_msgs.msg.dds_.JointTraject
     """trajectory_msgs/JointTrajectory: what the UR joint trajectory controller executes."""
 
     header: Header = field(default_factory=Header)
-    joint_names: t.sequence[str] = field(default_factory=list)
-    points: t.sequence[JointTrajectoryPoint] = field(default_factory=list)
+    joint_names: sequence[str] = field(default_factory=list)
+    points: sequence[JointTrajectoryPoint] = field(default_factory=list)
 
 
 @dataclass
@@ -239,10 +249,10 @@ class JointState(IdlStruct, typename="sensor_msgs.msg.dds_.JointState_"):
     """sensor_msgs/JointState: what the robot reports on ``/joint_states``."""
 
     header: Header = field(default_factory=Header)
-    name: t.sequence[str] = field(default_factory=list)
-    position: t.sequence[t.float64] = field(default_factory=list)
-    velocity: t.sequence[t.float64] = field(default_factory=list)
-    effort: t.sequence[t.float64] = field(default_factory=list)
+    name: sequence[str] = field(default_factory=list)
+    position: sequence[t.float64] = field(default_factory=list)
+    velocity: sequence[t.float64] = field(default_factory=list)
+    effort: sequence[t.float64] = field(default_factory=list)
 
 
 # --- naming and time helpers ---------------------------------------------------------------------
@@ -258,7 +268,7 @@ ROS_TYPE_NAMES: dict[type, str] = {
 }
 
 
-def dds_type_name(cls: type) -> str:
+def dds_type_name(cls: type[IdlStruct]) -> str:
     """The DDS type name as it appears in discovery, e.g. ``trajectory_msgs::msg::dds_::JointTrajectory_``."""
     return str(cls.__idl_typename__).replace(".", "::")
 
