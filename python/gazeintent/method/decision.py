@@ -202,13 +202,15 @@ class Evidence:
 
     def log_lr(self, cues: np.ndarray) -> np.ndarray:
         """Log likelihood ratios (nats) of cue rows (N, len(CUE_NAMES))."""
-        return np.asarray(cues, dtype=np.float64) @ np.asarray(self.weights) + self.offset
+        llr: np.ndarray = np.asarray(cues, dtype=np.float64) @ np.asarray(self.weights) + self.offset
+        return llr
 
     def probability(self, cues: np.ndarray) -> np.ndarray:
         """The regression's own P(looked at | cues) at its training base rate (for checking the
         calibration on held-out data)."""
         z = np.asarray(cues, dtype=np.float64) @ np.asarray(self.weights) + self.bias
-        return 1.0 / (1.0 + np.exp(-z))
+        prob: np.ndarray = 1.0 / (1.0 + np.exp(-z))
+        return prob
 
 
 # Fitted by benches/fit_decision.py on both real clips (hand and detector boxes of the Neon clip,
@@ -342,7 +344,7 @@ class GazeFilter:
             return
         post = self.posterior
         if set(geom.ids) != {k for k in post if k is not None}:
-            keep = {None: post.get(None, 0.0)}
+            keep: dict[int | None, float] = {None: post.get(None, 0.0)}
             gone = 0.0
             for k, v in post.items():
                 if k is None:
@@ -361,7 +363,7 @@ class GazeFilter:
         smoothed gaze (sx, sy), both in pixels with the recalibration already applied."""
         p = self.params
         cap, ecap, tol = p.angle_cap, p.emd_cap, p.tolerance_deg
-        rows = []
+        rows: list[tuple[float, ...]] = []
         for (x0, y0, x1, y1), (kx, ky), e in zip(geom.boxes, geom.scale, emd):
             dx = x0 - gx if gx < x0 else (gx - x1 if gx > x1 else 0.0)
             dy = y0 - gy if gy < y0 else (gy - y1 if gy > y1 else 0.0)
@@ -401,7 +403,7 @@ class GazeFilter:
             w = self._w
             weight = p.evidence_rate * (dt if dt > 0 else p.max_dt * 0.05)
             cap = p.llr_cap
-            logs = {None: 0.0}
+            logs: dict[int | None, float] = {None: 0.0}
             for k, r in zip(s.geometry.ids, rows):
                 llr = w[0] * r[0] + w[1] * r[1] + w[2] * r[2] + w[3] * r[3] + self._off
                 llr = cap if llr > cap else (-cap if llr < -cap else llr)
@@ -423,7 +425,7 @@ class GazeFilter:
                 self._recalibrate(sx, sy, dt)
         else:
             self.last_cues = {}
-        return max(post, key=post.__getitem__)  # type: ignore[arg-type]
+        return max(post, key=post.__getitem__)
 
     def _recalibrate(self, sx: float, sy: float, dt: float) -> None:
         p = self.params
@@ -632,7 +634,7 @@ class DecisionModel:
     def _decision(self, t: float, target: int | None = None) -> Decision:
         post = self.filter.posterior
         if target is None:
-            target = max(post, key=post.__getitem__) if post else None  # type: ignore[arg-type]
+            target = max(post, key=post.__getitem__) if post else None
         dist = {k: 1.0 - post.get(k, 0.0) for k in self._geom.ids}
         return Decision(timestamp=t, target=target, distances=dist, method=self.method,
                         label=self._labels.get(target) if target is not None else None)

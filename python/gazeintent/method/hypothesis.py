@@ -88,7 +88,7 @@ def compute_hypothesis(frame: np.ndarray, det: Detection, l: int, k: int, seed: 
     sal = np.asarray(saliency_vsf(patch))
     if not np.all(np.isfinite(sal)) or float(sal.max() - sal.min()) <= 0.0:
         # A flat patch has no salient part (VSF is 0/0 there): every pixel is equally likely.
-        sal = np.zeros(sal.shape, dtype=np.float32)
+        sal = np.zeros_like(sal)  # float32, the kernel map's shape
         rng = np.random.default_rng(seed)
         pts = np.stack([rng.uniform(0, sal.shape[1], k), rng.uniform(0, sal.shape[0], k)], axis=1)
     else:
@@ -163,7 +163,7 @@ class HypothesisCache:
                 if track_id not in self._entries:
                     self._warn(track_id, "no frame has been given yet for this object; distance inf")
                 return None
-            hyp = Hypothesis(
+            hyp: Hypothesis | None = Hypothesis(
                 box=(det.x0, det.y0, det.x1, det.y1),
                 center=det.center,
                 offsets=old.offsets,
