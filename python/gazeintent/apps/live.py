@@ -165,6 +165,7 @@ class DetectionWorker:
                 if self._stop:
                     return
                 frame, self._slot = self._slot, None
+            assert frame is not None  # the wait above ends on a frame or on stop
             try:
                 tracked = self.track(frame)
             except Exception as e:  # a detector failure must not stop the loop
@@ -399,7 +400,7 @@ class LiveLoop:
         else:
             target = f"{d.label or ''}#{d.target}"
         errors = self.errors.snapshot()
-        if self.video is not None and getattr(self.video, "dropped", 0):
+        if self.video is not None and getattr(self.video, "dropped", 0) > 0:
             errors["video frames dropped"] = self.video.dropped
         if self.recorder is not None and self.recorder.dropped:
             errors["recorder_dropped"] = self.recorder.dropped
@@ -566,7 +567,7 @@ def _recording_source(path: Path, args: argparse.Namespace) -> GazeSource:
     from gazeintent.adapters.sources.pupil_recording import PupilRecording
 
     if (path / "gaze_positions.csv").is_file():
-        return PupilRecording(path, frame_size=tuple(args.frame_size or (1280, 720)), speed=args.speed)  # type: ignore[arg-type]
+        return PupilRecording(path, frame_size=tuple(args.frame_size or (1280, 720)), speed=args.speed)
     if any(path.glob("gaze ps*.raw")):
         return NeonRecording(path, speed=args.speed)
     if (path / "metadata.yaml").is_file():

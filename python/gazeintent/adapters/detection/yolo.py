@@ -24,7 +24,7 @@ import json
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -59,15 +59,17 @@ class DecodedBoxes:
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     # Numerically stable: exp of a negative number only.
     e = np.exp(-np.abs(x))
-    return np.where(x >= 0, 1.0 / (1.0 + e), e / (1.0 + e)).astype(np.float32)
+    out: np.ndarray = np.where(x >= 0, 1.0 / (1.0 + e), e / (1.0 + e)).astype(np.float32)
+    return out
 
 
 def _softmax(x: np.ndarray, axis: int) -> np.ndarray:
     z = np.exp(x - x.max(axis=axis, keepdims=True))
-    return z / z.sum(axis=axis, keepdims=True)
+    out: np.ndarray = z / z.sum(axis=axis, keepdims=True)
+    return out
 
 
-def decode_darknet_heads(raw: Sequence[np.ndarray], heads: Sequence[dict], input_size: tuple[int, int]) -> DecodedBoxes:
+def decode_darknet_heads(raw: Sequence[np.ndarray], heads: Sequence[dict[str, Any]], input_size: tuple[int, int]) -> DecodedBoxes:
     """Decode raw darknet head maps (one (1, A·(5+C), h, w) array per head) into boxes.
 
     Rows are ordered per head, then row-major over the grid, then by anchor — the order
@@ -254,13 +256,13 @@ class YoloOnnx(Detector):
         output_names = [o.name for o in model.graph.output]
         del model  # the runners load their own copy
 
-        self.heads: list[dict] | None = json.loads(meta["gazeintent.heads"]) if "gazeintent.heads" in meta else None
+        self.heads: list[dict[str, Any]] | None = json.loads(meta["gazeintent.heads"]) if "gazeintent.heads" in meta else None
         model_names = self._names_from_meta(meta)
         names_t = tuple(names) if names is not None else (model_names or COCO_NAMES)
         if model_kind := meta.get("gazeintent.kind"):
             if kind != "auto" and kind != model_kind:
                 raise ModelKindError(f"{path} is a {model_kind!r} model (its metadata says so), not {kind!r}")
-            kind = model_kind  # type: ignore[assignment]
+            kind = model_kind
         elif kind in ("yolov2", "darknet_yolo"):
             raise ModelKindError(
                 f"{path} has no darknet head metadata (anchors, masks); convert darknet models with 'gazeintent convert-darknet'"
@@ -289,7 +291,7 @@ class YoloOnnx(Detector):
         if isinstance(input_size, int):
             input_size = (input_size, input_size)
         if fixed is not None:
-            model_size = (int(fixed[1]), int(fixed[0]))
+            model_size = (int(fixed[1]), int(fixed[0]))  # type: ignore[arg-type]  # None excluded above
             if input_size is not None and tuple(input_size) != model_size:
                 raise ValueError(
                     f"{path} has a fixed input of {model_size[0]}×{model_size[1]}; input_size={input_size} cannot be used "
@@ -310,6 +312,7 @@ class YoloOnnx(Detector):
                 backend = "onnxruntime"
             except ImportError:
                 backend = "opencv"
+        self._run: _OrtRunner | _CvRunner
         if backend == "onnxruntime":
             self._run = _OrtRunner(path, threads)
         elif backend == "opencv":

@@ -190,10 +190,17 @@ class PupilRemote:
     Not thread-safe: one per thread.
     """
 
-    def __init__(self, ctx: zmq.Context, host: str, port: int, timeout: float) -> None:
+    def __init__(self, ctx: zmq.Context[zmq.Socket[bytes]], host: str, port: int, timeout: float) -> None:
         self.ctx, self.url, self.timeout = ctx, f"tcp://{host}:{port}", timeout
-        self.sock: zmq.Socket | None = None
+        self.sock: zmq.Socket[bytes] | None = None
         self._open()
+
+    @property
+    def open_sock(self) -> zmq.Socket[bytes]:
+        """The REQ socket; ``ConnectionError`` once :meth:`close` has closed it."""
+        if self.sock is None:
+            raise ConnectionError(f"the Pupil Remote client of {self.url} is closed")
+        return self.sock
 
     def _open(self) -> None:
         if self.sock is not None:
@@ -271,7 +278,7 @@ class PupilCapture(GazeSource):
         self._fixed_size = check_frame_size(frame_size) if frame_size is not None else None
         self._frame_size = self._fixed_size
         self.heartbeat_interval, self.heartbeat_timeout = heartbeat_interval, heartbeat_timeout
-        self._ctx = zmq.Context.instance()
+        self._ctx: zmq.Context[zmq.Socket[bytes]] = zmq.Context.instance()
         self._drops = DropCounter(log)
         self._guard = OrderGuard("drop")
         self._guard_lock = threading.Lock()
@@ -302,7 +309,7 @@ class PupilCapture(GazeSource):
         except BaseException:
             remote.close()
             raise
-        remote.sock.setsockopt(zmq.RCVTIMEO, -1)  # the receiver polls instead
+        remote.open_sock.setsockopt(zmq.RCVTIMEO, -1)  # the receiver polls instead
         self._remote = remote
         self._sub = self._open_sub()
         self._state = "connected"
@@ -348,7 +355,7 @@ class PupilCapture(GazeSource):
         except ValueError:
             raise ConnectionError(f"Pupil Remote answered 't' with {reply!r}, not a time") from None
 
-    def _open_sub(self) -> zmq.Socket:
+    def _open_sub(self) -> zmq.Socket[bytes]:
         sub = self._ctx.socket(zmq.SUB)
         sub.setsockopt(zmq.LINGER, 0)
         sub.setsockopt(zmq.RCVHWM, 10000)
@@ -473,7 +480,7 @@ class PupilCapture(GazeSource):
                         self._frame_cv.wait(0.1)
                     slot, self._frame_slot = self._frame_slot, None
                 if slot is None:
-                    continue
+                    continue  # type: ignore[unreachable]  # close() runs in another thread
                 payload, data, shift = slot
                 try:
                     self._emit(decode_frame(payload, data), shift)
@@ -515,7 +522,7 @@ class PupilCapture(GazeSource):
                     break
                 self.handle_message(parts)
         if self._remote.sock in events and self._pending is not None:
-            reply = self._remote.sock.recv_string()
+            reply = self._remote.open_sock.recv_string()
             cmd, sent = self._pending
             self._pending = None
             self._last_heard = now
@@ -545,7 +552,7 @@ class PupilCapture(GazeSource):
             # Capture is gone (or the reply was lost): a REQ without its reply is stuck.
             self._poller.unregister(self._remote.sock)
             self._remote._open()
-            self._remote.sock.setsockopt(zmq.RCVTIMEO, -1)
+            self._remote.open_sock.setsockopt(zmq.RCVTIMEO, -1)
             self._poller.register(self._remote.sock, zmq.POLLIN)
             self._pending = None
             self._syncing = False
@@ -556,7 +563,7 @@ class PupilCapture(GazeSource):
         if self._pending is None and now >= self._next_beat:
             cmd = "t" if self._state == "connected" or self._syncing else "SUB_PORT"
             try:
-                self._remote.sock.send_string(cmd, zmq.NOBLOCK)
+                self._remote.open_sock.send_string(cmd, zmq.NOBLOCK)
                 self._pending = (cmd, now)
             except zmq.Again:
                 pass

@@ -144,7 +144,8 @@ def timeline_from_recording(export_dir: str | Path, frame_size: tuple[int, int] 
                 img = item.image
                 events.append(TimelineEvent(item.timestamp, "frame.world",
                                             {"topic": "frame", "width": w, "height": h, "index": item.index,
-                                             "timestamp": item.timestamp, "format": "jpeg"}, lambda im=img: im))
+                                             "timestamp": item.timestamp, "format": "jpeg"},
+                                            lambda im=img: im))  # type: ignore[misc]  # mypy cannot infer a lambda with defaults
     else:
         events += _card_frames(rec.gaze_rows[0].timestamp, rec.gaze_rows[-1].timestamp, frame_rate, (w, h))
     events.sort(key=lambda e: e.t)
@@ -201,7 +202,8 @@ def synthetic_timeline(
     events += blink_events([(t0 + s, t0 + e, 0.9) for s, e in blinks])
     frames = _card_frames(t0, t0 + duration - 1e-9, frame_rate, frame_size)
     if frame_fn is not None:
-        frames = [TimelineEvent(f.t, f.topic, f.payload, (lambda i=f.payload["index"], t=f.t: frame_fn(i, t)))
+        frames = [TimelineEvent(f.t, f.topic, f.payload,
+                                (lambda i=f.payload["index"], t=f.t: frame_fn(i, t)))  # type: ignore[misc]  # as above
                   for f in frames]
     events += frames
     events.sort(key=lambda e: e.t)
@@ -261,7 +263,7 @@ class PupilCaptureStandIn:
         self.wait_for_subscriber = wait_for_subscriber
         self.on_publish = on_publish
         self.stats = StandInStats()
-        self._ctx = zmq.Context.instance()
+        self._ctx: zmq.Context[zmq.Socket[bytes]] = zmq.Context.instance()
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
         self._subscribed = threading.Event()
@@ -314,7 +316,7 @@ class PupilCaptureStandIn:
         self.running = True
         return self
 
-    def _bind(self, sock: zmq.Socket, port: int) -> int:
+    def _bind(self, sock: zmq.Socket[bytes], port: int) -> int:
         if port:
             sock.bind(f"tcp://{self.host}:{port}")
             return port
@@ -337,7 +339,7 @@ class PupilCaptureStandIn:
         self.stop()
 
     # -- threads -------------------------------------------------------------------------
-    def _proxy_loop(self, xsub: zmq.Socket, xpub: zmq.Socket) -> None:
+    def _proxy_loop(self, xsub: zmq.Socket[bytes], xpub: zmq.Socket[bytes]) -> None:
         poller = zmq.Poller()
         poller.register(xsub, zmq.POLLIN)
         poller.register(xpub, zmq.POLLIN)
@@ -355,7 +357,7 @@ class PupilCaptureStandIn:
             xsub.close(0)
             xpub.close(0)
 
-    def _remote_loop(self, remote: zmq.Socket) -> None:
+    def _remote_loop(self, remote: zmq.Socket[bytes]) -> None:
         notifier = self._ctx.socket(zmq.PUB)
         notifier.setsockopt(zmq.LINGER, 0)
         notifier.connect(f"tcp://{self.host}:{self.pub_port}")
@@ -377,11 +379,11 @@ class PupilCaptureStandIn:
             remote.close(0)
             notifier.close(0)
 
-    def _notify(self, notifier: zmq.Socket, subject: str, **extra: Any) -> None:
+    def _notify(self, notifier: zmq.Socket[bytes], subject: str, **extra: Any) -> None:
         payload = {"subject": subject, **extra}
         notifier.send_multipart([f"notify.{subject}".encode(), msgpack.packb(payload, use_bin_type=True)])
 
-    def _answer(self, msg: str, notifier: zmq.Socket) -> str:
+    def _answer(self, msg: str, notifier: zmq.Socket[bytes]) -> str:
         """Pupil Remote's reply to a single-part request (mirrors pupil_remote.py's on_recv)."""
         with self._lock:
             self.stats.commands.append(msg)
