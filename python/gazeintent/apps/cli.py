@@ -32,9 +32,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("gazeintent.apps.replay", "replay a recorded session bag through the pipeline"),
     "robot-sim": ("gazeintent.apps.robot_sim", "a stand-in UR robot over ROS 2 DDS that executes trajectories"),
     "pupil-sim": ("gazeintent.apps.pupil_sim", "a Pupil Capture stand-in streaming a recording over ZMQ"),
-    "picks-example": ("gazeintent.apps.picks_example", "print a pick config TOML that works with robot-sim (--source sim labels + COCO)"),
+    "picks-example": ("gazeintent.apps.picks_example",
+                      "print a pick config TOML that works with robot-sim (--source sim labels + COCO)"),
     "ros-probe": ("gazeintent.apps.probe", "list the ROS 2 (DDS) topics, types and QoS visible on a domain"),
-    "validate-fixations": ("gazeintent.apps.validate_fixations", "check the fixation detectors and the gesture against real recordings"),
+    "validate-fixations": ("gazeintent.apps.validate_fixations",
+                           "check the fixation detectors and the gesture against real recordings"),
 }
 
 # Exit codes: 2 bad input / configuration (argparse's code), 130 interrupted (128 + SIGINT).
@@ -50,7 +52,7 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {_one_line(message)} (see '{self.prog} --help')\n")
 
 
-def _one_line(text: str) -> str:
+def _one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 

@@ -9,6 +9,7 @@ import sys
 from gazeintent.adapters.detection.darknet import DarknetError, convert_darknet
 from gazeintent.apps.cli_args import existing_file, output_file, yolo_input_size
 
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``gazeintent convert-darknet``."""
     parser.description = (
@@ -19,7 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("cfg", type=existing_file, help="darknet .cfg file")
     parser.add_argument("weights", type=existing_file, help="darknet .weights file (must match the cfg)")
     parser.add_argument("-o", "--output", type=output_file, required=True, help="ONNX file to write")
-    parser.add_argument("--input-size", type=yolo_input_size, default=None, help="square network input size (default: the cfg's width/height)")
+    parser.add_argument("--input-size", type=yolo_input_size, default=None,
+                        help="square network input size (default: the cfg's width/height)")
     parser.add_argument("--names", type=existing_file, default=None, help="class names file (one per line, e.g. coco.names)")
 
 

@@ -34,7 +34,8 @@ def draw_detections(bgr: np.ndarray, detections: list[Detection], thickness: int
         (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, max(1, int(scale)))
         y = max(p0[1], th + base + 2)
         cv2.rectangle(out, (p0[0], y - th - base - 2), (p0[0] + tw + 2, y), colour, -1)
-        cv2.putText(out, text, (p0[0] + 1, y - base), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), max(1, int(scale)), cv2.LINE_AA)
+        cv2.putText(out, text, (p0[0] + 1, y - base), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), max(1, int(scale)),
+                    cv2.LINE_AA)
     return out
 
 
@@ -87,10 +88,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", type=existing_file, default=None, help="ONNX model (default: the cached YOLOv3-tiny COCO)")
     parser.add_argument("--kind", default="auto", choices=["auto", "yolov2", "darknet_yolo", "yolov5", "yolov8"],
                         help="output layout of --model (default: from its metadata / output shapes)")
-    parser.add_argument("--input-size", type=yolo_input_size, default=None, help="network input size, a multiple of 32 (default model: 416)")
+    parser.add_argument("--input-size", type=yolo_input_size, default=None,
+                        help="network input size, a multiple of 32 (default model: 416)")
     parser.add_argument("--backend", default="auto", choices=["auto", "onnxruntime", "opencv"], help="inference backend")
     parser.add_argument("--classes", default=None, help="comma-separated class names or ids to keep, e.g. 'cup,bottle,scissors'")
-    parser.add_argument("--score", type=float_range(0.0, 1.0), default=0.25, help="score threshold (objectness × class probability)")
+    parser.add_argument("--score", type=float_range(0.0, 1.0), default=0.25,
+                        help="score threshold (objectness × class probability)")
     parser.add_argument("--nms", type=float_range(0.0, 1.0), default=0.45, help="NMS IoU threshold (within a class)")
     parser.add_argument("--track", action="store_true",
                         help="track objects across the frames of a video (one id per object; an object is shown once "
@@ -111,8 +114,8 @@ def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from gazeintent.adapters.detection.models import DEFAULT_INPUT_SIZE, ModelUnavailableError, load_default_detector
-    from gazeintent.method.tracking import ObjectTracker, merge_duplicates
     from gazeintent.adapters.detection.yolo import YoloOnnx
+    from gazeintent.method.tracking import ObjectTracker, merge_duplicates
 
     kw = dict(score_threshold=args.score, nms_threshold=args.nms, classes=_parse_classes(args.classes), backend=args.backend)
     try:

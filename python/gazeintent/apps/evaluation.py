@@ -29,7 +29,7 @@ import json
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,8 +40,6 @@ from tqdm import tqdm
 from gazeintent.apps.cli_args import existing_dir, float_range, nonneg_int, output_dir, positive_int
 from gazeintent.apps.data_paths import DATA_HELP
 from gazeintent.apps.events import EventCounts, classify_events, table_i
-from gazeintent.method.hypothesis import HypothesisCache
-from gazeintent.method.intent import DEFAULTS, MEASURE_DEFAULTS, GazeEMD
 from gazeintent.apps.scene import TABLE_LAYOUT, single_object_scene, table_scene
 from gazeintent.apps.simulate import (
     Recording,
@@ -51,6 +49,8 @@ from gazeintent.apps.simulate import (
     observing_script,
     simulate,
 )
+from gazeintent.method.hypothesis import HypothesisCache
+from gazeintent.method.intent import DEFAULTS, MEASURE_DEFAULTS, GazeEMD, Measure, SignatureKind
 from gazeintent.method.pipeline import Classifier, Confirmer, Pipeline
 from gazeintent.method.types import GazeSample, Selection
 
@@ -129,7 +129,7 @@ def default_classifiers(seed: int, rec: Recording | None = None, methods: Sequen
     # EMD, KL and Bhattacharyya each with its own tuned bin width and threshold, sharing one
     # hypothesis cache (the same hypothetic points and window; saliency is the expensive part).
     cache = HypothesisCache(DEFAULTS.l, DEFAULTS.k, seed=seed)
-    out: dict[str, Classifier] = {m: GazeEMD(measure=m, seed=seed, cache=cache)  # type: ignore[arg-type]
+    out: dict[str, Classifier] = {m: GazeEMD(measure=m, seed=seed, cache=cache)
                                   for m in ("emd", "kl", "bhattacharyya") if m in methods}
     if "emd_px" in methods:
         emd = out.get("emd")
@@ -232,7 +232,8 @@ def observing_experiment(cfg: EvalConfig, progress: bool = True) -> dict[str, An
                 "t": rec.t[valid].tolist(),
                 "gaze_to_centre_px": np.hypot(rec.x - cx, rec.y - cy)[valid].tolist(),
                 "label": rec.label[valid].tolist(),
-                **{m: np.where(np.isfinite(res[m].dist), res[m].dist, np.nan)[valid].tolist() for m in ("emd", "kl", "bhattacharyya")},
+                **{m: np.where(np.isfinite(res[m].dist), res[m].dist, np.nan)[valid].tolist()
+                   for m in ("emd", "kl", "bhattacharyya")},
             }
     table = {
         o: {m: {"counts": events[o][m].as_dict(), "percent": table_i(events[o][m], merge_algo_into_bbox=m.startswith("fixation"))}
@@ -240,7 +241,8 @@ def observing_experiment(cfg: EvalConfig, progress: bool = True) -> dict[str, An
         for o in cfg.objects
     }
     summary = {
-        o: {m: {"median": float(np.nanmedian(v)), "mean": float(np.nanmean(v)), "min": float(np.nanmin(v)), "max": float(np.nanmax(v))}
+        o: {m: {"median": float(np.nanmedian(v)), "mean": float(np.nanmean(v)), "min": float(np.nanmin(v)),
+                "max": float(np.nanmax(v))}
             for m, v in kap[o].items()}
         for o in cfg.objects
     }
@@ -308,13 +310,13 @@ def interaction_experiment(cfg: EvalConfig, progress: bool = True) -> dict[str, 
 def tune(
     participants: int = 3,
     base_seed: int = 101,
-    grid: dict[str, Sequence[Any]] | None = None,
+    grid: Mapping[str, Sequence[Any]] | None = None,
     objects: tuple[str, ...] = tuple(TABLE_LAYOUT),
     observe_s: float = 8.0,
     away_s: float = 6.0,
-    measures: Sequence[str] = ("emd", "kl", "bhattacharyya"),
+    measures: Sequence[Measure] = ("emd", "kl", "bhattacharyya"),
     progress: bool = True,
-    signature: str = "radial",
+    signature: SignatureKind = "radial",
 ) -> list[dict[str, Any]]:
     """Grid search of l, k, bin width and normalisation on the TUNING participants (seeds
     ``base_seed*1000 + p``, disjoint from the evaluation's ``seed*1000 + p`` for base seeds
@@ -327,7 +329,7 @@ def tune(
     # Without normalisation bins are pixels: the same bins as the normalised ones on a box of
     # the objects' mean diagonal.
     mean_diag = float(np.mean([rec.scene.objects[0].diagonal for _, _, rec in recs]))
-    rows = []
+    rows: list[dict[str, Any]] = []
     # Classifiers that share l and k share one hypothesis cache (saliency is the expensive
     # part), so each (l, k) is one pass over the recordings with every other combination.
     lk = list(itertools.product(grid["l"], grid["k"]))
@@ -339,7 +341,7 @@ def tune(
             clfs = {
                 v: GazeEMD(l=int(l), k=int(k), bin_width=float(v[0]) if v[1] else float(v[0]) * mean_diag,
                            threshold=math.inf, measure=v[2], normalize=bool(v[1]), cache=cache,
-                           signature=signature)  # type: ignore[arg-type]
+                           signature=signature)
                 for v in variants
             }
             res = run_recording(rec, dict(clfs), focus_id=1)  # type: ignore[arg-type]
@@ -354,8 +356,8 @@ def tune(
                 if mk > best[0]:
                     best = (mk, float(th))
             bw = float(v[0]) if v[1] else float(v[0]) * mean_diag
-            rows.append({"measure": v[2] if signature == "radial" else f"{v[2]}-{signature}", "l": int(l), "k": int(k), "bin_width": bw, "normalize": bool(v[1]),
-                         "best_threshold": best[1], "mean_kappa": best[0]})
+            rows.append({"measure": v[2] if signature == "radial" else f"{v[2]}-{signature}", "l": int(l), "k": int(k),
+                         "bin_width": bw, "normalize": bool(v[1]), "best_threshold": best[1], "mean_kappa": best[0]})
     rows.sort(key=lambda r: (r["measure"], -r["mean_kappa"]))
     return rows
 
@@ -381,7 +383,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "Writes results.json and PNG plots."
     )
     parser.add_argument("--out", type=output_dir, required=True, help="output directory (created)")
-    parser.add_argument("--participants", type=positive_int, default=None, help="simulated participants (default 9; 2 with --quick)")
+    parser.add_argument("--participants", type=positive_int, default=None,
+                        help="simulated participants (default 9; 2 with --quick)")
     parser.add_argument("--seed", type=nonneg_int, default=0, help="base seed of the EVALUATION participants (tuning uses 101)")
     parser.add_argument("--quick", action="store_true", help="small run (2 participants, 2 objects, short recordings) for tests")
     parser.add_argument("--scale", type=float_range(0.2, 3.0), default=1.0,  # scene.single_object_scene's range
@@ -408,7 +411,8 @@ def _print_summary(res: dict[str, Any]) -> None:
         e, f = row["emd"]["percent"], row["fixation"]["percent"]
         fa = "n/a" if f["deletion_algo"] is None else f"{f['deletion_algo']:.1f}"
         print(f"{o:<10} correct {e['correct']:5.1f} | {f['correct']:5.1f}   del(algo) {e['deletion_algo']:4.1f} | {fa:>4}   "
-              f"del(bbox) {e['deletion_bbox']:4.1f} | {f['deletion_bbox']:4.1f}   del(sac) {e['deletion_saccade']:4.1f} | {f['deletion_saccade']:4.1f}")
+              f"del(bbox) {e['deletion_bbox']:4.1f} | {f['deletion_bbox']:4.1f}   "
+              f"del(sac) {e['deletion_saccade']:4.1f} | {f['deletion_saccade']:4.1f}")
     inter = res["interaction"]
     if "table_ii" in inter:
         t = inter["table_ii"]
@@ -439,16 +443,19 @@ def results_markdown(res: dict[str, Any]) -> str:
     out = ["**Cohen's kappa per object** (median [min–max] over participants)", "",
            "| object | " + " | ".join(methods) + " |", "|---" * (len(methods) + 1) + "|"]
     for o, row in obs["kappa_summary"].items():
-        out.append(f"| {o} | " + " | ".join(f"{row[m]['median']:.2f} [{row[m]['min']:.2f}–{row[m]['max']:.2f}]" for m in methods) + " |")
+        out.append(f"| {o} | "
+                   + " | ".join(f"{row[m]['median']:.2f} [{row[m]['min']:.2f}–{row[m]['max']:.2f}]" for m in methods) + " |")
     out += ["", "**Table I** — events while observing, % of all events (EMD / offline fixation / online fixation)", "",
-            "| object | method | correct | deletion (algo) | deletion (bbox) | deletion (saccade) | events |", "|---|---|---|---|---|---|---|"]
+            "| object | method | correct | deletion (algo) | deletion (bbox) | deletion (saccade) | events |",
+            "|---|---|---|---|---|---|---|"]
     for o, row in obs["table_i"].items():
         for m in ("emd", "emd_px", "fixation", "fixation_online"):
             if m not in row:
                 continue
             p = row[m]["percent"]
             algo = "n/a" if p["deletion_algo"] is None else f"{p['deletion_algo']:.1f}"
-            out.append(f"| {o} | {m} | {p['correct']:.1f} | {algo} | {p['deletion_bbox']:.1f} | {p['deletion_saccade']:.1f} | {row[m]['counts']['total']} |")
+            out.append(f"| {o} | {m} | {p['correct']:.1f} | {algo} | {p['deletion_bbox']:.1f} | {p['deletion_saccade']:.1f} "
+                       f"| {row[m]['counts']['total']} |")
     inter = res.get("interaction", {})
     if "table_ii" in inter:
         t = inter["table_ii"]

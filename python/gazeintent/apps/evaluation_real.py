@@ -58,10 +58,10 @@ import numpy as np
 from tqdm import tqdm
 
 from gazeintent.apps import realdata
+from gazeintent.apps.realdata import NOTHING, RealClip
 from gazeintent.method import classifiers
 from gazeintent.method.boxes import box_iou_matrix
 from gazeintent.method.pipeline import Classifier, Pipeline, TrackedFrame
-from gazeintent.apps.realdata import NOTHING, RealClip
 from gazeintent.method.types import Detection, Frame, GazeSample
 
 __all__ = [
@@ -215,7 +215,7 @@ def _make(method: str, clip: RealClip, samples: Sequence[GazeSample], seed: int)
         y = np.array([s.y for s in samples])
         c = np.array([s.confidence for s in samples])
         clf = OfflineFixationClassifier(detect_fixations(t, x, y, c, clip.camera))
-        clf.method = OFFLINE_FIXATION  # type: ignore[misc]
+        clf.method = OFFLINE_FIXATION
         return clf
     return classifiers.make_classifier(method, clip.camera, seed)
 
@@ -367,14 +367,14 @@ def timeline_plot(clip: RealClip, rows: Mapping[str, Sequence[str]], path: Path,
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
     ends = np.append(t[1:], t[-1] + dt)
     objects = sorted(clip.object_ids)
-    palette = plt.get_cmap("tab10").colors
+    palette = matplotlib.color_sequences["tab10"]
     colour = {o: palette[k % 10] for k, o in enumerate(objects)}
     colour[NOTHING] = (0.82, 0.82, 0.82)
     colour[OTHER] = (0.1, 0.1, 0.1)
     all_rows = {"ground truth": [NOTHING if lab is None else lab for lab in clip.labels], **rows}
     unl = np.array([lab is None for lab in clip.labels])
     fig, ax = plt.subplots(figsize=(10, 0.32 * len(all_rows) + 1.6), dpi=110)
-    for r, (name, seq) in enumerate(all_rows.items()):
+    for r, seq in enumerate(all_rows.values()):
         y = len(all_rows) - 1 - r
         seq = list(seq)
         i = 0
@@ -395,7 +395,8 @@ def timeline_plot(clip: RealClip, rows: Mapping[str, Sequence[str]], path: Path,
     ax.set_ylabel("method (box source)")
     ax.set_title(title, fontsize=9)
     handles = [Patch(facecolor=colour[o], label=o) for o in objects]
-    handles += [Patch(facecolor=colour[NOTHING], label="none"), Patch(facecolor=colour[OTHER], label="other (unlabelled detection)"),
+    handles += [Patch(facecolor=colour[NOTHING], label="none"),
+                Patch(facecolor=colour[OTHER], label="other (unlabelled detection)"),
                 Patch(facecolor="white", edgecolor="0.5", hatch="///", label="unlabelled (saccade / undecided)")]
     ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     fig.tight_layout()
@@ -499,11 +500,11 @@ def evaluate(
             entry["unmasked"] = plain
         if out_dir is not None:
             rows = {}
-            zero = next((o for o in offsets if o.radius == 0), None)
-            if zero is not None:
+            no_offset = next((o for o in offsets if o.radius == 0), None)
+            if no_offset is not None:
                 for b in box_sources:
                     for m in methods:
-                        c = Condition(b, m, zero, True)
+                        c = Condition(b, m, no_offset, True)
                         if c in names:
                             rows[f"{m} ({b})"] = names[c]
             path = Path(out_dir) / f"realeval_timeline_{name}.png"
@@ -541,8 +542,8 @@ def results_markdown(real: Mapping[str, Any]) -> str:
         out += [f"**{clip}** — {e['labelled']} of {e['samples']} gaze samples labelled ({counts}); "
                 f"{e['frames']} frames; {e['conditions']} conditions in {e['elapsed_s']:.0f} s "
                 f"(detector: {e['detector_runs']} runs, {e['detector_s']:.0f} s)", "",
-                f"| boxes | method | acc | κ | flips/s | t→correct s (missed/looks) | acc worst / mean | κ worst / mean "
-                f"| flips/s worst / mean | t→correct worst / mean |",
+                "| boxes | method | acc | κ | flips/s | t→correct s (missed/looks) | acc worst / mean | κ worst / mean "
+                "| flips/s worst / mean | t→correct worst / mean |",
                 "|---|---|---|---|---|---|---|---|---|---|"]
         for b, per_m in e["results"].items():
             for m, s in per_m.items():
@@ -563,7 +564,8 @@ def results_markdown(real: Mapping[str, Any]) -> str:
             for b, per_m in e["unmasked"].items():
                 for m, s in per_m.items():
                     z = (e["results"].get(b, {}).get(m, {}) or {}).get("no_offset") or {}
-                    out.append(f"| {b} | {m} | {_f(z.get('accuracy'))} | {_f(s['accuracy'])} | {_f(z.get('kappa'))} | {_f(s['kappa'])} |")
+                    out.append(f"| {b} | {m} | {_f(z.get('accuracy'))} | {_f(s['accuracy'])} | {_f(z.get('kappa'))} "
+                               f"| {_f(s['kappa'])} |")
         out.append("")
     out.append(f"Worst and mean over the {n_off} offset conditions "
                f"({', '.join(o for o in real.get('offsets', []) if o != '0')}: size° @ direction°, 0 = right, 90 = down). "

@@ -16,6 +16,7 @@ from gazeintent.adapters.detection.models import (
 )
 from gazeintent.apps.cli_args import yolo_input_size
 
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``gazeintent fetch-model``."""
     parser.description = (

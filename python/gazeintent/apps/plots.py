@@ -14,7 +14,8 @@ import numpy as np  # noqa: E402
 
 __all__ = ["kappa_boxplot", "distance_traces", "timeline", "scene_overview"]
 
-METHOD_NAMES = {"emd": "EMD", "emd_px": "EMD (px)", "kl": "KL", "bhattacharyya": "Bhatt", "fixation": "Fix", "fixation_online": "Fix (online)", "hitscan": "HitScan"}
+METHOD_NAMES = {"emd": "EMD", "emd_px": "EMD (px)", "kl": "KL", "bhattacharyya": "Bhatt", "fixation": "Fix",
+                "fixation_online": "Fix (online)", "hitscan": "HitScan"}
 
 
 def kappa_boxplot(kappa: Mapping[str, Mapping[str, Sequence[float]]], path: Path) -> Path:
@@ -23,7 +24,7 @@ def kappa_boxplot(kappa: Mapping[str, Mapping[str, Sequence[float]]], path: Path
     methods = list(next(iter(kappa.values())))
     fig, ax = plt.subplots(figsize=(1.9 * len(objects) + 2, 3.6), dpi=100)
     width = 0.8 / len(methods)
-    colors = plt.get_cmap("tab10").colors
+    colors = matplotlib.color_sequences["tab10"]
     for j, m in enumerate(methods):
         pos = [i + (j - (len(methods) - 1) / 2) * width for i in range(len(objects))]
         data = [np.asarray(kappa[o][m], float)[np.isfinite(kappa[o][m])] for o in objects]
@@ -56,7 +57,7 @@ def distance_traces(traces: Mapping[str, Mapping[str, Any]], path: Path) -> Path
         on = np.asarray(tr["label"]) >= 0
         for r, (key, name) in enumerate(rows):
             ax = axes[r][c]
-            ax.plot(n, np.asarray(tr[key], float), lw=0.7, color="C%d" % r)
+            ax.plot(n, np.asarray(tr[key], float), lw=0.7, color=f"C{r}")
             ax.fill_between(n, 0, 1, where=on, transform=ax.get_xaxis_transform(), color="green", alpha=0.08, lw=0)
             if c == 0:
                 ax.set_ylabel(name, fontsize=8)
@@ -79,17 +80,16 @@ def timeline(
 ) -> Path:
     """A decision timeline: distance curves on top, boolean bands (decisions, reference) below."""
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 4.2), dpi=100, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
-    t = np.asarray(t, float)
+    times = np.asarray(t, float)
     for name, v in series.items():
-        ax1.plot(t, np.asarray(v, float), lw=0.9, label=name)
+        ax1.plot(times, np.asarray(v, float), lw=0.9, label=name)
     if threshold is not None:
         ax1.axhline(threshold, color="k", ls="--", lw=0.8, label="threshold")
     ax1.legend(fontsize=8)
     ax1.set_ylabel("distance")
     ax1.set_title(title, fontsize=9)
-    for j, (name, b) in enumerate(bands.items()):
-        b = np.asarray(b, bool)
-        ax2.fill_between(t, j, j + 0.8, where=b, step="mid", color="C%d" % (j + 2), alpha=0.8, lw=0)
+    for j, band in enumerate(bands.values()):
+        ax2.fill_between(times, j, j + 0.8, where=np.asarray(band, bool), step="mid", color=f"C{j + 2}", alpha=0.8, lw=0)
     ax2.set_yticks([j + 0.4 for j in range(len(bands))], list(bands), fontsize=8)
     ax2.set_xlabel("time (s)")
     fig.tight_layout()
@@ -113,28 +113,29 @@ def scene_overview(
     box and the detection of the same object share a top edge): then below the box, then inside
     its top edge. A legend gives the colour of each object and of "no target".
     """
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Patch, Rectangle
 
     fig, ax = plt.subplots(figsize=(10, 5.8), dpi=100)
     ax.imshow(image_bgr[:, :, ::-1])
     ax.set_xlim(0, image_bgr.shape[1])
     ax.set_ylim(image_bgr.shape[0], 0)
     names = sorted({b[2] for b in boxes})
-    cmap = {n: plt.get_cmap("tab10").colors[i % 10] for i, n in enumerate(names)}
-    renderer = fig.canvas.get_renderer()
+    tab10 = matplotlib.color_sequences["tab10"]
+    cmap = {n: tab10[i % 10] for i, n in enumerate(names)}
     placed: list[Any] = []
     for (x0, y0, x1, y1), text, key in boxes:
-        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=2, ec=cmap[key]))
-        style = {"color": cmap[key], "fontsize": 8, "bbox": {"facecolor": "white", "alpha": 0.75, "lw": 0, "pad": 1}}
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=2, ec=cmap[key]))
+        style: dict[str, Any] = {"color": cmap[key], "fontsize": 8,
+                                 "bbox": {"facecolor": "white", "alpha": 0.75, "lw": 0, "pad": 1}}
         for y, va in ((y0 - 4, "bottom"), (y1 + 4, "top"), (y0 + 4, "top")):
             t = ax.text(x0, y, text, va=va, **style)
-            ext = t.get_window_extent(renderer).expanded(1.02, 1.1)
+            ext = t.get_window_extent().expanded(1.02, 1.1)  # the figure's (Agg) renderer
             if not any(ext.overlaps(e) for e in placed):
                 break
             t.remove()
         else:
             t = ax.text(x0, y0 - 4, text, va="bottom", **style)  # nowhere free: overlap rather than drop
-            ext = t.get_window_extent(renderer)
+            ext = t.get_window_extent()
         placed.append(ext)
     g = np.asarray(gaze_xy, float)
     cols = [cmap.get(k, (0.5, 0.5, 0.5)) if k is not None else (0.5, 0.5, 0.5) for k in gaze_target]

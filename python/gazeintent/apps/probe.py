@@ -21,6 +21,7 @@ from cyclonedds._clayer import ddspy_take
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
 from cyclonedds.core import InstanceState, Listener, SampleState, ViewState
 from cyclonedds.domain import DomainParticipant
+from cyclonedds.idl import IdlStruct
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
@@ -37,7 +38,7 @@ class RawCapture:
     ``samples`` is a list of ``(monotonic arrival time, bytes)``; :meth:`decoded` deserialises them.
     """
 
-    def __init__(self, participant: DomainParticipant, ros_name: str, data_type: type, reliable: bool = True) -> None:
+    def __init__(self, participant: DomainParticipant, ros_name: str, data_type: type[IdlStruct], reliable: bool = True) -> None:
         self.data_type = data_type
         self.samples: list[tuple[float, bytes]] = []
         self._cv = threading.Condition()
@@ -54,7 +55,7 @@ class RawCapture:
                 self._cv.notify_all()
 
         self._listener = Listener(on_data_available=on_data_available)
-        self._topic = Topic(participant, dds_topic_name(ros_name), data_type, qos=ros_default_qos())
+        self._topic: Topic[Any] = Topic(participant, dds_topic_name(ros_name), data_type, qos=ros_default_qos())
         self.reader = DataReader(participant, self._topic, qos=ros_default_qos(depth=100, reliable=reliable),
                                  listener=self._listener)
 

@@ -43,9 +43,9 @@ def main(args: argparse.Namespace) -> int:
     console = Console(stderr=True)
     size = tuple(args.frame_size)
     if args.recording is not None:
-        timeline = timeline_from_recording(args.recording, frame_size=size)  # type: ignore[arg-type]
+        timeline = timeline_from_recording(args.recording, frame_size=size)
     else:
-        timeline = synthetic_timeline(60.0, _circle, frame_size=size,  # type: ignore[arg-type]
+        timeline = synthetic_timeline(60.0, _circle, frame_size=size,
                                       blinks=[(20.0, 20.6), (45.0, 45.15)])
     standin = PupilCaptureStandIn(timeline, host=args.host, port=args.port, speed=args.speed,
                                   loop=not args.no_loop, frame_format=args.frame_format)

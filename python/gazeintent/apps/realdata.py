@@ -45,13 +45,18 @@ from collections import OrderedDict
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
-from gazeintent.method.camera import PI_WORLD_1088x1080, CameraIntrinsics
-from gazeintent.apps import data_paths
 from gazeintent.adapters.sources.neon import read_neon_calibration  # one parser, shared with NeonRecording
+from gazeintent.apps import data_paths
+from gazeintent.method.camera import CameraIntrinsics, PI_WORLD_1088x1080
 from gazeintent.method.types import Detection, GazeSample
+
+if TYPE_CHECKING:
+    import cv2
 
 __all__ = [
     "CLIPS",
@@ -179,7 +184,7 @@ class RealClip:
     overlay_frame: np.ndarray
     cache_size: int = 8
     _cache: OrderedDict[int, np.ndarray] = field(default_factory=OrderedDict, repr=False)
-    _cap: object | None = field(default=None, repr=False)
+    _cap: cv2.VideoCapture | None = field(default=None, repr=False)
     _next: int = field(default=0, repr=False)
 
     @property
@@ -217,7 +222,7 @@ class RealClip:
         # Sequential reads are the common case (a replay); seeking only when going back or far.
         if self._cap is None or index < self._next or index > self._next + 30:
             if self._cap is not None:
-                self._cap.release()  # type: ignore[attr-defined]
+                self._cap.release()
             cap = cv2.VideoCapture(str(self.video))
             if not cap.isOpened():
                 raise OSError(f"cannot open {self.video}")
@@ -226,7 +231,7 @@ class RealClip:
             self._cap, self._next = cap, index
         img = None
         while self._next <= index:
-            ok, img = self._cap.read()  # type: ignore[attr-defined]
+            ok, img = self._cap.read()
             if not ok:
                 raise OSError(f"{self.video}: could not decode frame {self._next}")
             self._next += 1
@@ -254,7 +259,7 @@ class RealClip:
     def close(self) -> None:
         """Release the video decoder (the cache stays)."""
         if self._cap is not None:
-            self._cap.release()  # type: ignore[attr-defined]
+            self._cap.release()
             self._cap = None
 
     def overlay_points(self, index: int, previous: int = 1) -> np.ndarray:
@@ -616,7 +621,9 @@ class LookLatency:
     latency: float | None
 
 
-def looks(times: Sequence[float], truth: Sequence[str | None], include_nothing: bool = True) -> list[Look]:
+def looks(
+    times: Sequence[float] | npt.NDArray[np.float64], truth: Sequence[str | None], include_nothing: bool = True
+) -> list[Look]:
     """The steady looks in ``truth``: maximal runs of consecutive samples with one and the same
     label. An unlabelled sample (saccade, undecided) ends a look, so a saccade within one object
     splits it in two. ``include_nothing=False`` drops looks at :data:`NOTHING`."""
@@ -639,7 +646,10 @@ def looks(times: Sequence[float], truth: Sequence[str | None], include_nothing: 
 
 
 def flips_per_second(
-    times: Sequence[float], truth: Sequence[str | None], pred: Sequence[str | None], min_look_s: float = 0.0
+    times: Sequence[float] | npt.NDArray[np.float64],
+    truth: Sequence[str | None],
+    pred: Sequence[str | None],
+    min_look_s: float = 0.0,
 ) -> float:
     """Decision flips per second during steady looks (:func:`looks`, of at least ``min_look_s``):
     the number of consecutive sample pairs inside a look whose decisions differ (pred None =
@@ -661,7 +671,10 @@ def flips_per_second(
 
 
 def time_to_correct(
-    times: Sequence[float], truth: Sequence[str | None], pred: Sequence[str | None], include_nothing: bool = False
+    times: Sequence[float] | npt.NDArray[np.float64],
+    truth: Sequence[str | None],
+    pred: Sequence[str | None],
+    include_nothing: bool = False,
 ) -> list[LookLatency]:
     """For each steady look (:func:`looks`; looks at :data:`NOTHING` only with
     ``include_nothing``): the time from its first sample to the first sample in it whose decision

@@ -23,9 +23,9 @@ import time
 from dataclasses import dataclass
 from typing import TextIO
 
-from gazeintent.apps.cli_args import int_range, output_file, positive_float, ros_topic
 from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.link import UR_JOINT_NAMES, LinkTopics
+from gazeintent.apps.cli_args import int_range, output_file, positive_float, ros_topic
 
 __all__ = ["ActiveTrajectory", "RobotSim", "add_arguments", "main"]
 
@@ -231,11 +231,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     d = LinkTopics()
     parser.add_argument("--domain-id", type=int_range(0, 232), default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)")
     parser.add_argument("--rate", type=positive_float, default=50.0, help="joint state rate in Hz (default 50)")
-    parser.add_argument("--duration", type=positive_float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
+    parser.add_argument("--duration", type=positive_float, default=None,
+                        help="stop after this many seconds (default: run until Ctrl-C)")
     parser.add_argument("--initial", type=_floats, default=None,
-                        help="initial joint positions in rad, comma-separated, UR joint order (default 0,-1.57,1.57,-1.57,-1.57,0)")
-    parser.add_argument("--trajectory-topic", type=ros_topic, default=d.trajectory, help=f"controller topic (default {d.trajectory})")
-    parser.add_argument("--joint-states-topic", type=ros_topic, default=d.joint_states, help=f"joint state topic (default {d.joint_states})")
+                        help="initial joint positions in rad, comma-separated, UR joint order "
+                             "(default 0,-1.57,1.57,-1.57,-1.57,0)")
+    parser.add_argument("--trajectory-topic", type=ros_topic, default=d.trajectory,
+                        help=f"controller topic (default {d.trajectory})")
+    parser.add_argument("--joint-states-topic", type=ros_topic, default=d.joint_states,
+                        help=f"joint state topic (default {d.joint_states})")
     parser.add_argument("--gripper-command-topic", type=ros_topic, default=d.gripper_command, help=f"default {d.gripper_command}")
     parser.add_argument("--gripper-state-topic", type=ros_topic, default=d.gripper_state, help=f"default {d.gripper_state}")
     parser.add_argument("--gripper-speed", type=positive_float, default=2.0, help="gripper command units per second (default 2)")

@@ -97,7 +97,7 @@ class Scene:
 def _photo(name: str) -> npt.NDArray[np.uint8]:
     import skimage.data
 
-    rgb = getattr(skimage.data, name)()
+    rgb: npt.NDArray[np.uint8] = getattr(skimage.data, name)()
     return np.ascontiguousarray(rgb[:, :, ::-1])  # RGB → BGR (OpenCV order)
 
 
@@ -108,7 +108,7 @@ def _table(seed: int = 7) -> npt.NDArray[np.uint8]:
     grain = cv2.resize(grain, (WIDTH, HEIGHT), interpolation=cv2.INTER_CUBIC)
     grain = grain / (np.abs(grain).max() + 1e-9)
     base = np.array([120, 160, 190], np.float32)  # BGR
-    img = base[None, None, :] * (1.0 + 0.06 * grain[:, :, None])
+    img: npt.NDArray[np.float32] = base[None, None, :] * (1.0 + 0.06 * grain[:, :, None])
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
@@ -153,4 +153,5 @@ def single_object_scene(name: str, object_id: int = 1, scale: float = 1.0) -> Sc
     x0, y0 = (WIDTH - w) // 2, (HEIGHT - h) // 2
     canvas = _table()
     _place(canvas, PHOTO_OBJECTS[name], x0, y0, w, h)
-    return Scene(canvas, [SceneObject(object_id, name, PHOTO_OBJECTS[name].label, (float(x0), float(y0), float(x0 + w), float(y0 + h)))])
+    box = (float(x0), float(y0), float(x0 + w), float(y0 + h))
+    return Scene(canvas, [SceneObject(object_id, name, PHOTO_OBJECTS[name].label, box)])

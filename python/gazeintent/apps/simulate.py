@@ -41,8 +41,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.apps.scene import HEIGHT, WIDTH, Scene, SceneObject
+from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.types import Detection, EyeEvent, EyeEventKind, Frame, GazeSample
 
 if TYPE_CHECKING:
@@ -320,6 +320,17 @@ def simulate(scene: Scene, segments: list[Segment], participant: Participant) ->
     segi: list[int] = []
     closures: list[tuple[float, float, int | None]] = []
     eye_events: list[EyeEvent] = []
+
+    def push(x: float, y: float, label: int, *, saccade: bool, fixation: bool, eyes_closed: bool, segment: int) -> None:
+        """One gaze sample's true position and ground truth."""
+        tx.append(x)
+        ty.append(y)
+        lab.append(label)
+        sac.append(saccade)
+        fix.append(fixation)
+        closed.append(eyes_closed)
+        segi.append(segment)
+
     cur = _target(scene, Segment("away_far", 1.0), rng)
     for si, seg in enumerate(segments):
         n_seg = max(1, int(round(seg.duration * GAZE_HZ)))
@@ -330,8 +341,7 @@ def simulate(scene: Scene, segments: list[Segment], participant: Participant) ->
             eye_events.append(EyeEvent(t0, EyeEventKind.BLINK_ONSET, 0.9))
             eye_events.append(EyeEvent(t0 + n_seg * dt, EyeEventKind.BLINK_OFFSET, 0.9))
             for _ in range(n_seg):
-                tx.append(cur[0]); ty.append(cur[1]); lab.append(label)
-                sac.append(False); fix.append(False); closed.append(True); segi.append(si)
+                push(cur[0], cur[1], label, saccade=False, fixation=False, eyes_closed=True, segment=si)
             continue
         left = n_seg
         while left > 0:
@@ -342,19 +352,19 @@ def simulate(scene: Scene, segments: list[Segment], participant: Participant) ->
             if n_sac > 0:
                 prof = _min_jerk(n_sac)
                 for s in prof:
-                    tx.append(cur[0] + s * (nxt[0] - cur[0])); ty.append(cur[1] + s * (nxt[1] - cur[1]))
-                    lab.append(label); sac.append(True); fix.append(False); closed.append(False); segi.append(si)
+                    push(cur[0] + s * (nxt[0] - cur[0]), cur[1] + s * (nxt[1] - cur[1]), label,
+                         saccade=True, fixation=False, eyes_closed=False, segment=si)
                 left -= n_sac
             cur = nxt
             n_fix = min(left, max(8, int(rng.gamma(4.0, participant.fixation_mean_s / 4.0) * GAZE_HZ)))
             # Fixational drift: a slow random walk around the fixation target.
             drift = np.cumsum(rng.normal(0, 0.05 * participant.fix_noise_px, (n_fix, 2)), axis=0)
             for j in range(n_fix):
-                tx.append(cur[0] + drift[j, 0]); ty.append(cur[1] + drift[j, 1])
-                lab.append(label); sac.append(False); fix.append(True); closed.append(False); segi.append(si)
+                push(cur[0] + drift[j, 0], cur[1] + drift[j, 1], label,
+                     saccade=False, fixation=True, eyes_closed=False, segment=si)
             left -= n_fix
     n = len(tx)
-    t = np.arange(n) * dt
+    t = np.arange(n, dtype=np.float64) * dt
     true_x, true_y = np.array(tx), np.array(ty)
     # Measured gaze = true + calibration offset + slow drift + glasses shift + tremor.
     walk = np.cumsum(rng.normal(0, participant.drift_px_per_sqrt_s * math.sqrt(dt), (n, 2)), axis=0)

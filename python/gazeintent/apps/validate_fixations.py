@@ -27,11 +27,14 @@ import sys
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from sklearn.metrics import cohen_kappa_score
 from tqdm import tqdm
 
+from gazeintent.apps.cli_args import existing_dir, output_dir, positive_int
+from gazeintent.apps.data_paths import DATA_HELP, data_dir
 from gazeintent.method.baselines.fixation import (
     Fixation,
     FixationParams,
@@ -40,8 +43,6 @@ from gazeintent.method.baselines.fixation import (
     fixation_sample_mask,
 )
 from gazeintent.method.camera import LUND2013_SCREEN, PUPIL_CORE_WORLD_1280x720, ray_angle_deg
-from gazeintent.apps.cli_args import existing_dir, output_dir, positive_int
-from gazeintent.apps.data_paths import DATA_HELP, data_dir
 from gazeintent.method.gesture import PUPIL_BLINK_EVENT_PADDING, GestureConfig, GestureConfirmer
 from gazeintent.method.types import Decision, EyeEvent, EyeEventKind, GazeSample
 
@@ -127,7 +128,9 @@ def match_intervals(
     matched: list[tuple[int, int]] = []
     for _, i, j in pairs:
         if i not in used_i and j not in used_j:
-            used_i.add(i), used_j.add(j), matched.append((i, j))
+            used_i.add(i)
+            used_j.add(j)
+            matched.append((i, j))
     n_m = len(matched)
     prec = n_m / len(ours) if ours else 0.0
     rec = n_m / len(theirs) if theirs else 0.0
@@ -336,10 +339,13 @@ def gesture_on_real_blinks(data: Path, config: GestureConfig | None = None,
         closures = sorted(round(e - s, 3) for s, e, _ in rejected)
         out["pupil_rec_A_confidence"] = {"closures_s": closures, "selections": n_sel}
         blinks = rec.blinks
+        no_padding = GestureConfig(source="blinks", min_closure=cfg.min_closure, max_closure=cfg.max_closure)
+        with_padding = GestureConfig(source="blinks", min_closure=cfg.min_closure, max_closure=cfg.max_closure,
+                                     event_padding=PUPIL_BLINK_EVENT_PADDING)
         out["pupil_rec_A_blink_events"] = {
             "durations_s": [round(e - s, 3) for s, e in blinks],
-            "selections_no_padding": _confirm_events(blinks, GestureConfig(source="blinks", min_closure=cfg.min_closure, max_closure=cfg.max_closure)),
-            "selections_with_padding": _confirm_events(blinks, GestureConfig(source="blinks", min_closure=cfg.min_closure, max_closure=cfg.max_closure, event_padding=PUPIL_BLINK_EVENT_PADDING)),
+            "selections_no_padding": _confirm_events(blinks, no_padding),
+            "selections_with_padding": _confirm_events(blinks, with_padding),
             "padding_s": PUPIL_BLINK_EVENT_PADDING,
         }
     neon = data / "neon_demo_recording" / "blinks.csv"
@@ -348,7 +354,9 @@ def gesture_on_real_blinks(data: Path, config: GestureConfig | None = None,
             nb = [(int(r["start_timestamp_ns"]) / 1e9, int(r["end_timestamp_ns"]) / 1e9) for r in csv.DictReader(fh)]
         out["neon_demo_blink_events"] = {
             "durations_s": [round(e - s, 3) for s, e in nb],
-            "selections": _confirm_events(nb, GestureConfig(source="blinks", min_closure=cfg.min_closure, max_closure=cfg.max_closure)),
+            "selections": _confirm_events(
+                nb, GestureConfig(source="blinks", min_closure=cfg.min_closure, max_closure=cfg.max_closure)
+            ),
         }
     eye_state = data / "neon_demo_recording" / "raw" / "eye_state ps1.raw"
     if eye_state.exists():
@@ -369,13 +377,13 @@ def gesture_on_real_blinks(data: Path, config: GestureConfig | None = None,
         loss_closures: list[float] = []
         n_sel = 0
         coded: list[float] = []
-        for rec in lund:
-            conf = rec.valid.astype(float)
-            k, rejected = _confirm_stream(rec.t, conf, cfg)
+        for lund_rec in lund:
+            conf = lund_rec.valid.astype(float)
+            k, rejected = _confirm_stream(lund_rec.t, conf, cfg)
             n_sel += k
             loss_closures += [e - s for s, e, _ in rejected]
             for coder in ("MN", "RA"):
-                coded += [(b - a) / LUND_RATE for a, b in _runs(rec.labels[coder] == LUND_BLINK)]
+                coded += [(b - a) / LUND_RATE for a, b in _runs(lund_rec.labels[coder] == LUND_BLINK)]
         lc = np.array(loss_closures)
         cd = np.array(coded)
         out["lund_signal_loss"] = {
@@ -393,7 +401,7 @@ def gesture_on_real_blinks(data: Path, config: GestureConfig | None = None,
     return out
 
 
-def _sweep(res: dict, max_closure: float) -> dict[str, dict[str, int]]:
+def _sweep(res: dict[str, Any], max_closure: float) -> dict[str, dict[str, int]]:
     """How many of the real blinks above fall in [m, max_closure] for several lower bounds m."""
     sources: dict[str, list[float]] = {}
     if "pupil_rec_A_confidence" in res:
@@ -423,15 +431,16 @@ def _fmt(v: object) -> str:
     return str(v)
 
 
-def render_markdown(report: dict) -> str:
+def render_markdown(report: dict[str, Any]) -> str:
     """The report as Markdown tables."""
     lines = ["# Baseline validation on real data", ""]
     if "pupil" in report:
         p = report["pupil"]
         lines += [f"## Pupil Core export `{p['recording']}` ({p['samples']} samples, {p['duration_s']:.2f} s)", "",
-                  "Our dispersion–duration detector (defaults 1.5°, 80–220 ms, confidence > 0.6) vs Pupil Player's fixations.csv; "
-                  "one-to-one matching at temporal IoU ≥ 0.5; offsets are ours − Pupil's.", "",
-                  "| gaze input | ours | Pupil | matched | exact | precision | recall | F1 | mean start offset [ms] | mean end offset [ms] |",
+                  "Our dispersion–duration detector (defaults 1.5°, 80–220 ms, confidence > 0.6) vs Pupil Player's "
+                  "fixations.csv; one-to-one matching at temporal IoU ≥ 0.5; offsets are ours − Pupil's.", "",
+                  "| gaze input | ours | Pupil | matched | exact | precision | recall | F1 "
+                  "| mean start offset [ms] | mean end offset [ms] |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for key, name in (("gaze_2d", "2-D norm_pos → pixels → rays (Pupil Core default intrinsics)"),
                           ("gaze_3d", "3-D gaze_point_3d (what Pupil used)")):
@@ -442,10 +451,12 @@ def render_markdown(report: dict) -> str:
                          f"{_fmt(m['recall'])} | {_fmt(m['f1'])} | {_fmt(so)} | {_fmt(eo)} |")
         rv = p["ray_vs_gaze_point_3d_deg"]
         lines += ["", f"Rays from 2-D norm_pos through the default intrinsics vs Pupil's 3-D gaze directions (valid samples): "
-                  f"median {rv['median']:.2g}°, max {rv['max']:.3g}°, {100 * rv['share_below_1e-3_deg']:.1f} % within 0.001°.", ""]
+                  f"median {rv['median']:.2g}°, max {rv['max']:.3g}°, "
+                  f"{100 * rv['share_below_1e-3_deg']:.1f} % within 0.001°.", ""]
     if "lund" in report:
         lines += ["## Lund 2013 — fixation vs other, per sample, Cohen's kappa", "",
-                  "| stimuli | recordings | samples | fixation share ours / MN / RA | κ ours–MN | κ ours–RA | κ MN–RA (ceiling) |",
+                  "| stimuli | recordings | samples | fixation share ours / MN / RA | κ ours–MN | κ ours–RA "
+                  "| κ MN–RA (ceiling) |",
                   "|---|---|---|---|---|---|---|"]
         for group in ("img", "video", "dots", "all", "all_excl_pursuit"):
             if group in report["lund"]:
@@ -475,10 +486,12 @@ def render_markdown(report: dict) -> str:
             lines.append(f"| Neon blink events | {', '.join(f'{x:.3f}' for x in r['durations_s'])} | {r['selections']} |")
         if "neon_demo_aperture" in gz:
             r = gz["neon_demo_aperture"]
-            lines.append(f"| Neon eyelid aperture < {r['threshold_mm']} mm | {', '.join(f'{x:.3f}' for x in r['closures_s'])} | {r['selections']} |")
+            closures = ", ".join(f"{x:.3f}" for x in r["closures_s"])
+            lines.append(f"| Neon eyelid aperture < {r['threshold_mm']} mm | {closures} | {r['selections']} |")
         if "lund_signal_loss" in gz:
             r = gz["lund_signal_loss"]
-            lines.append(f"| Lund signal loss (0,0) as confidence 0 ({r['closures']} losses) | median {_fmt(r['median_s'])}, max {_fmt(r['max_s'])} | {r['selections']} |")
+            lines.append(f"| Lund signal loss (0,0) as confidence 0 ({r['closures']} losses) "
+                         f"| median {_fmt(r['median_s'])}, max {_fmt(r['max_s'])} | {r['selections']} |")
         if "lund_coded_blinks" in gz:
             r = gz["lund_coded_blinks"]
             lines.append(f"| Lund human-coded blink episodes ({r['episodes']}, both coders) | median {_fmt(r['median_s'])} | "
@@ -502,8 +515,7 @@ def _plot_pupil(intervals: dict[str, list[tuple[float, float]]], path: Path) -> 
 
     t0 = min(s for v in intervals.values() for s, _ in v)
     fig, ax = plt.subplots(figsize=(11, 2.4))
-    for row, (name, ivs) in enumerate((("Pupil Player", intervals["pupil"]), ("ours, 3-D gaze", intervals["ours_3d"]),
-                                       ("ours, 2-D gaze", intervals["ours_2d"]))):
+    for row, ivs in enumerate((intervals["pupil"], intervals["ours_3d"], intervals["ours_2d"])):
         ax.broken_barh([(s - t0, e - s) for s, e in ivs], (row - 0.4, 0.8), color=f"C{row}", edgecolor="white")
     ax.set_yticks([0, 1, 2], ["Pupil Player", "ours, 3-D gaze", "ours, 2-D gaze"])
     ax.set_xlabel("time [s]")
@@ -518,15 +530,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.description = __doc__.split("\n\n")[0]
     parser.add_argument("--out", type=output_dir, required=True, help="folder for report.json, report.md and the plot")
     parser.add_argument("--data", type=existing_dir, default=None, help=DATA_HELP)
-    parser.add_argument("--lund-limit", type=positive_int, default=None, help="use only the first N Lund recordings per stimulus type")
+    parser.add_argument("--lund-limit", type=positive_int, default=None,
+                        help="use only the first N Lund recordings per stimulus type")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
-def run(out: Path, data: Path | None = None, lund_limit: int | None = None, progress: bool = True) -> dict:
+def run(out: Path, data: Path | None = None, lund_limit: int | None = None, progress: bool = True) -> dict[str, Any]:
     """Compute everything, write ``report.json``/``report.md``/``rec_A_fixations.png`` to ``out``."""
     data = data_dir(data)
     out.mkdir(parents=True, exist_ok=True)
-    report: dict = {}
+    report: dict[str, Any] = {}
     rec_a = data / "pupil_tutorials_core_export" / "rec_A_fix_blink"
     if rec_a.is_dir():
         report["pupil"] = validate_pupil_export(rec_a)
