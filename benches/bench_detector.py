@@ -67,7 +67,8 @@ def main() -> int:
     images = _images()
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores; onnxruntime {onnxruntime.__version__} "
           f"(default threads), OpenCV {cv2.__version__} (cv2.getNumThreads()={cv2.getNumThreads()}); median of {a.repeats}")
-    print("| input | image | step | onnxruntime ms (median / min) | OpenCV DNN ms (median / min) | OpenCV / onnxruntime (median) |")
+    print("| input | image | step | onnxruntime ms (median / min) | OpenCV DNN ms (median / min) "
+          "| OpenCV / onnxruntime (median) |")
     print("|---|---|---|---|---|---|")
     jobs = [(s, n) for s in a.sizes for n in images]
     side_rows: list[str] = []

@@ -74,19 +74,19 @@ def _make_emd() -> Any | None:
 _STANDIN = """
 import json, math, sys, time
 from gazeintent.adapters.sources import PupilCaptureStandIn, synthetic_timeline
-duration, out = float(sys.argv[1]), sys.argv[2]
+duration, out, w, h = float(sys.argv[1]), sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 sent = {}
 def stamp(topic, payload, t):
     sent[repr(payload["timestamp"])] = time.clock_gettime(time.CLOCK_MONOTONIC)
 g = lambda t: (0.3 + 0.05 * math.sin(3 * t), 0.6 + 0.05 * math.cos(2 * t), 0.95)
-tl = synthetic_timeline(duration, g, frame_size=(%d, %d), gaze_rate=200.0, frame_rate=30.0)
+tl = synthetic_timeline(duration, g, frame_size=(w, h), gaze_rate=200.0, frame_rate=30.0)
 s = PupilCaptureStandIn(tl, wait_for_subscriber=True, on_publish=stamp).start()
 print(s.remote_port, flush=True)
 s.finished.wait(duration + 30)
 time.sleep(0.5)
 s.stop()
 json.dump(sent, open(out, "w"))
-""" % (W, H)
+"""
 
 
 class _StandInProcess:
@@ -97,7 +97,7 @@ class _StandInProcess:
         import tempfile
 
         self._out = tempfile.NamedTemporaryFile(suffix=".json", delete=False).name
-        self.proc = subprocess.Popen([sys.executable, "-c", _STANDIN, str(duration), self._out],
+        self.proc = subprocess.Popen([sys.executable, "-c", _STANDIN, str(duration), self._out, str(W), str(H)],
                                      stdout=subprocess.PIPE, text=True)
         assert self.proc.stdout is not None
         self.port = int(self.proc.stdout.readline())

@@ -33,11 +33,12 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import gazeintent  # noqa: E402
-from gazeintent.method.intent import GazeEMD  # noqa: E402
 from gazeintent.apps.scene import table_scene  # noqa: E402
+from gazeintent.method.intent import GazeEMD  # noqa: E402
 from gazeintent.method.types import Detection, GazeSample  # noqa: E402
 
-KERNELS = ("saliency_vsf", "sample_hypothetic_gaze", "signature", "emd", "emd_batch", "emd_1d_batch", "kl_divergence", "bhattacharyya")
+KERNELS = ("saliency_vsf", "sample_hypothetic_gaze", "signature", "emd", "emd_batch", "emd_1d_batch", "kl_divergence",
+           "bhattacharyya")
 
 
 def _boxes(shift: int) -> list[Detection]:

@@ -34,8 +34,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from gazeintent.method.tracking import ObjectTracker, merge_duplicates
 from gazeintent.method.intent import GazeEMD
+from gazeintent.method.tracking import ObjectTracker, merge_duplicates
 from gazeintent.method.types import Detection, Frame, GazeSample
 
 SIZES = {"720p": (1280, 720), "1600x1200": (1600, 1200), "1080p": (1920, 1080)}

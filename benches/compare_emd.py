@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -23,7 +23,6 @@ import ot
 from scipy.stats import wasserstein_distance
 
 import gazeintent as gi
-
 
 _MINIMA: list[float] = []
 
@@ -126,7 +125,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer pairs and repeats (smoke run)")
     args = ap.parse_args()
     for r in run(args.quick):
-        extra = {k: v for k, v in r.items() if k not in {"bench", "ours_us", "peer", "peer_us", "speedup", "target", "meets_target"}}
+        shown = {"bench", "ours_us", "peer", "peer_us", "speedup", "target", "meets_target"}
+        extra = {k: v for k, v in r.items() if k not in shown}
         print(f"{r['bench']:<34} ours {r['ours_us']:9.2f} us | {r['peer']} {r['peer_us']:9.2f} us | "
               f"x{r['speedup']:.1f} (target x{r['target']:.0f}: {'met' if r['meets_target'] else 'NOT met'}) "
               + " ".join(f"{k}={v:.3g}" for k, v in extra.items()))

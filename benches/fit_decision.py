@@ -48,9 +48,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from gazeintent.apps import realdata
-from gazeintent.method.classifiers import make_classifier
 from gazeintent.method.boxes import box_iou_matrix
+from gazeintent.method.classifiers import make_classifier
 from gazeintent.method.decision import (
     DEFAULT_EVIDENCE,
     DEFAULT_PARAMS,
@@ -333,7 +334,8 @@ def report(runs: list[Run], params: DecisionParams, ev: Evidence, title: str) ->
             line["per_object_median"] = {m: {o: float(np.nanmedian([x[m]["kappa"] for x in rs if x["run"].endswith("/" + o)]))
                                              for o in objs} for m in ("model",) + BASELINES}
             for m in ("model",) + BASELINES:
-                print(f"   {m:<8} per-object median κ " + " ".join(f"{o} {v:.3f}" for o, v in line["per_object_median"][m].items()))
+                print(f"   {m:<8} per-object median κ "
+                      + " ".join(f"{o} {v:.3f}" for o, v in line["per_object_median"][m].items()))
         if "offset" in rs[0]:
             better = sum(1 for x in rs if x["model"]["kappa"] >= max(x[m]["kappa"] for m in BASELINES) - 1e-9)
             line["model_at_least_best_baseline"] = f"{better}/{len(rs)}"
@@ -343,7 +345,8 @@ def report(runs: list[Run], params: DecisionParams, ev: Evidence, title: str) ->
             v = line[m]
             print(f"   {m:<8} κ0 {v['kappa_no_offset']:6.3f}  κ median {v['kappa_median']:6.3f}  κ min {v['kappa_min']:6.3f}  "
                   f"flips/s median {v['flips_median']:5.2f} max {v['flips_max']:5.2f}  acc median {v['accuracy_median']:.3f}  "
-                  f"time-to-correct median {v['time_to_correct_median_s']:.3f} s, never right {v['looks_never_correct']}/{v['looks']} looks")
+                  f"time-to-correct median {v['time_to_correct_median_s']:.3f} s, "
+                  f"never right {v['looks_never_correct']}/{v['looks']} looks")
         if "model_at_least_best_baseline" in line:
             print(f"   model ≥ best baseline in {line['model_at_least_best_baseline']} conditions")
     return {"rows": rows, "summary": summary}
@@ -372,7 +375,8 @@ def ablation(train: list[Run], test: list[Run], params: DecisionParams) -> dict[
             g = f"{r.meta['clip']}/{r.meta['boxes']}" if r.kind == "real" else "sim"
             groups.setdefault(g, []).append(score(r, model_pred(r, p, ev))["kappa"])
         out[name] = {g: {"mean": float(np.nanmean(v)), "min": float(np.nanmin(v))} for g, v in groups.items()}
-        print(f"  {name:<30} " + "  ".join(f"{g}: mean {v['mean']:.3f} min {v['min']:.3f}" for g, v in out[name].items()), flush=True)
+        print(f"  {name:<30} " + "  ".join(f"{g}: mean {v['mean']:.3f} min {v['min']:.3f}" for g, v in out[name].items()),
+              flush=True)
     return out
 
 
@@ -385,7 +389,6 @@ def interaction(params: DecisionParams, ev: Evidence, participants: int = 9, bas
         participant_seed,
         run_recording,
     )
-    from gazeintent.method.gesture import GestureConfirmer
     from gazeintent.apps.scene import table_scene
     from gazeintent.apps.simulate import (
         camera,
@@ -393,6 +396,7 @@ def interaction(params: DecisionParams, ev: Evidence, participants: int = 9, bas
         make_participant,
         simulate,
     )
+    from gazeintent.method.gesture import GestureConfirmer
 
     cfg = EvalConfig(participants=participants, seed=base_seed)
     scene = table_scene()
@@ -422,7 +426,8 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("/tmp/decision_fit.json"))
     ap.add_argument("--sources", default="hand,detector")
     ap.add_argument("--defaults", action="store_true", help="only score the shipped defaults (no fitting)")
-    ap.add_argument("--ablate", type=Path, default=None, help="results JSON of an earlier run: ablations at its folds' parameters")
+    ap.add_argument("--ablate", type=Path, default=None,
+                    help="results JSON of an earlier run: ablations at its folds' parameters")
     ap.add_argument("--use", default="", help="comma-separated cues to fit (ablation); default all")
     ap.add_argument("--grid", default="", help='JSON overrides of the search grid, e.g. {"recalibrate_s": [0]}')
     args = ap.parse_args()
@@ -478,7 +483,9 @@ def main() -> int:
         print(f"\nfold {fold}: fitting", flush=True)
         params, ev, info = fit(train, grid, source=f"fold {fold}", log=False, use=use)
         print("  chosen", info, "\n  evidence", ev)
-        results[fold] = {"params": params.__dict__ if hasattr(params, "__dict__") else {f: getattr(params, f) for f in params.__dataclass_fields__},
+        params_dict = (params.__dict__ if hasattr(params, "__dict__")
+                       else {f: getattr(params, f) for f in params.__dataclass_fields__})
+        results[fold] = {"params": params_dict,
                          "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,
                          "test": report(test, params, ev, f"fold {fold}: held-out")}
     print("\nshipped defaults: fit on both clips + sim101", flush=True)

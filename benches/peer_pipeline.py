@@ -44,7 +44,9 @@ class PeerPipeline:
         diag = math.hypot(d.width, d.height)
         return np.hypot(px - cx, py - cy) / diag, (cx, cy), diag
 
-    def update(self, frame: np.ndarray | None, detections: list[Detection] | None, gaze: list[GazeSample]) -> tuple[int | None, dict[int, float]]:
+    def update(
+        self, frame: np.ndarray | None, detections: list[Detection] | None, gaze: list[GazeSample]
+    ) -> tuple[int | None, dict[int, float]]:
         """Same contract as GazeEMD.update (returns target and distances)."""
         for s in gaze:
             if s.confidence >= 0.6 and math.isfinite(s.x) and math.isfinite(s.y):

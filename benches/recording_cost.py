@@ -41,7 +41,8 @@ from gazeintent.method.types import Decision, Detection, Frame, GazeSample
 def load_clip() -> tuple[list[np.ndarray], np.ndarray, np.ndarray, dict[int, tuple[float, float, float, float]]]:
     """Frames, frame times (s), gaze rows (t, x, y, worn) and the hand-drawn phone boxes
     (gazeintent.apps.realdata: tests/data/boxes_hand_neon_scene_phone_clip.csv)."""
-    from gazeintent.apps.realdata import NEON_CLIP, load_clip as load_real_clip
+    from gazeintent.apps.realdata import NEON_CLIP
+    from gazeintent.apps.realdata import load_clip as load_real_clip
 
     try:
         clip = load_real_clip(NEON_CLIP)
@@ -98,7 +99,7 @@ def cost(seconds: float) -> None:
     frames, ft, gaze, boxes = load_clip()
     print(f"clip: {len(frames)} frames {frames[0].shape[1]}x{frames[0].shape[0]}, {len(gaze)} gaze samples, "
           f"looped to {seconds:g} s")
-    print(f"| setting | MB/min | frames stored | CPU ms/frame (write) | PSNR dB (mean, min) |")
+    print("| setting | MB/min | frames stored | CPU ms/frame (write) | PSNR dB (mean, min) |")
     print("|---|---|---|---|---|")
     tmp = Path(tempfile.mkdtemp(prefix="bagcost-"))
     try:

@@ -16,7 +16,7 @@ import subprocess
 import sys
 import time
 
-from gazeintent.adapters.robot import PickExecutor, PickStatus, UR_JOINT_NAMES, make_link, parse_pick_config, use_loopback
+from gazeintent.adapters.robot import UR_JOINT_NAMES, PickExecutor, PickStatus, make_link, parse_pick_config, use_loopback
 from gazeintent.method.types import Selection
 
 HOME = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]

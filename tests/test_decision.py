@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.decision import (
     CUE_NAMES,

@@ -5,9 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-
 from gazeintent.apps.demo import add_arguments, main
-
 
 
 def _run(tmp_path, *extra: str) -> dict:

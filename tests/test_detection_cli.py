@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import skimage.data
 
-from gazeintent.apps.cli import main
 from gazeintent.adapters.detection.models import ModelUnavailableError, default_model_path, ensure_default_model
+from gazeintent.apps.cli import main
 
 
 @pytest.fixture()

@@ -45,7 +45,8 @@ NET = "[net]\nwidth={w}\nheight={h}\nchannels={c}\n"
 
 def _head(filters: int) -> str:
     """A trailing 1×1 linear conv + [yolo] head so the graph has an output (1 anchor, C classes)."""
-    return f"[convolutional]\nsize=1\nstride=1\npad=0\nfilters={filters}\nactivation=linear\n[yolo]\nmask=0\nanchors=10,10\nclasses={filters - 5}\nnum=1\n"
+    return (f"[convolutional]\nsize=1\nstride=1\npad=0\nfilters={filters}\nactivation=linear\n"
+            f"[yolo]\nmask=0\nanchors=10,10\nclasses={filters - 5}\nnum=1\n")
 
 
 @pytest.mark.parametrize(
@@ -56,7 +57,8 @@ def test_weight_counts_match_released_files(name: str, floats: int, seen_bytes: 
     """The cfg's weight count equals the released .weights files' size (yolov2.weights: 203 934 260 bytes, …)."""
     assert expected_weight_count(parse_cfg((CFG / f"{name}.cfg").read_text())) == floats
     # and the independent counter of the reference script agrees
-    assert sum(f * (4 if bn else 1) + f * c * s * s for f, c, s, bn in ref.conv_shapes((CFG / f"{name}.cfg").read_text())) == floats
+    shapes = ref.conv_shapes((CFG / f"{name}.cfg").read_text())
+    assert sum(f * (4 if bn else 1) + f * c * s * s for f, c, s, bn in shapes) == floats
 
 
 def test_maxpool_size2_stride1_pads_bottom_right_like_darknet() -> None:
@@ -132,7 +134,8 @@ def test_route_groups_takes_the_second_half() -> None:
 
 def test_batchnorm_folding_uses_darknet_epsilon_placement() -> None:
     """darknet: (x − mean)/(sqrt(var) + 1e-6)·scale + bias — checked with a tiny variance where it matters."""
-    cfg = NET.format(w=2, h=2, c=1) + "[convolutional]\nbatch_normalize=1\nsize=1\nfilters=6\nactivation=linear\n[yolo]\nmask=0\nanchors=1,1\nclasses=1\nnum=1\n"
+    cfg = (NET.format(w=2, h=2, c=1) + "[convolutional]\nbatch_normalize=1\nsize=1\nfilters=6\nactivation=linear\n"
+           "[yolo]\nmask=0\nanchors=1,1\nclasses=1\nnum=1\n")
     bias = np.arange(6) * 0.1
     scale = np.linspace(0.5, 2, 6)
     mean = np.linspace(-1, 1, 6)
@@ -222,7 +225,8 @@ def test_bad_cfgs_are_refused_clearly(tmp_path: Path) -> None:
         expected_weight_count(parse_cfg(NET.format(w=32, h=32, c=3) + "[lstm]\n"))
     with pytest.raises(DarknetError, match="points outside"):
         expected_weight_count(parse_cfg(NET.format(w=32, h=32, c=3) + "[route]\nlayers=-3\n"))
-    bad_head = NET.format(w=32, h=32, c=3) + "[convolutional]\nsize=1\nfilters=7\nactivation=linear\n[yolo]\nmask=0\nanchors=1,1\nclasses=80\nnum=1\n"
+    bad_head = (NET.format(w=32, h=32, c=3) + "[convolutional]\nsize=1\nfilters=7\nactivation=linear\n"
+                "[yolo]\nmask=0\nanchors=1,1\nclasses=80\nnum=1\n")
     with pytest.raises(DarknetError, match="fix filters="):
         build_onnx(parse_cfg(bad_head), np.zeros(7 + 21, np.float32), 32, 32)
     p = tmp_path / "c.cfg"

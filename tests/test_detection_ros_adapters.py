@@ -61,10 +61,11 @@ def test_vision_msgs_class_id_as_name_and_best_hypothesis(ts) -> None:  # noqa: 
         pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
                                          orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
         covariance=np.zeros(36))
-    hyps = [T["vision_msgs/msg/ObjectHypothesisWithPose"](hypothesis=T["vision_msgs/msg/ObjectHypothesis"](class_id=c, score=s), pose=pose)
+    hyps = [T["vision_msgs/msg/ObjectHypothesisWithPose"](
+                hypothesis=T["vision_msgs/msg/ObjectHypothesis"](class_id=c, score=s), pose=pose)
             for c, s in (("bottle", 0.3), ("scissors", 0.7), ("67", 0.5))]
-    bbox = T["vision_msgs/msg/BoundingBox2D"](center=T["vision_msgs/msg/Pose2D"](position=T["vision_msgs/msg/Point2D"](x=50.0, y=60.0), theta=0.0),
-                                             size_x=20.0, size_y=10.0)
+    center = T["vision_msgs/msg/Pose2D"](position=T["vision_msgs/msg/Point2D"](x=50.0, y=60.0), theta=0.0)
+    bbox = T["vision_msgs/msg/BoundingBox2D"](center=center, size_x=20.0, size_y=10.0)
     d2d = T["vision_msgs/msg/Detection2D"](header=_header(ts), results=hyps, bbox=bbox, id="tracker-a")
     msg = T["vision_msgs/msg/Detection2DArray"](header=_header(ts), detections=[d2d])
     (d,) = from_detection2d_array(_roundtrip(ts, msg, "vision_msgs/msg/Detection2DArray"))
@@ -76,7 +77,8 @@ def test_vision_msgs_class_id_as_name_and_best_hypothesis(ts) -> None:  # noqa: 
 def _yolo_detection(ts, class_id: int, name: str, score: float, cx: float, cy: float, w: float, h: float, tid: str):  # noqa: ANN001, ANN202
     T = ts.types
     P2, V2 = T["yolo_msgs/msg/Point2D"], T["yolo_msgs/msg/Vector2"]
-    bbox = T["yolo_msgs/msg/BoundingBox2D"](center=T["yolo_msgs/msg/Pose2D"](position=P2(x=cx, y=cy), theta=0.0), size=V2(x=w, y=h))
+    bbox = T["yolo_msgs/msg/BoundingBox2D"](center=T["yolo_msgs/msg/Pose2D"](position=P2(x=cx, y=cy), theta=0.0),
+                                           size=V2(x=w, y=h))
     pose = T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
                                        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
     bbox3d = T["yolo_msgs/msg/BoundingBox3D"](center=pose, size=T["yolo_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0), frame_id="")
@@ -125,7 +127,8 @@ def test_wrong_message_type_names_the_missing_field() -> None:
     from types import SimpleNamespace
 
     with pytest.raises(TypeError, match="bbox.size_x"):
-        from_detection2d_array(SimpleNamespace(detections=[SimpleNamespace(bbox=SimpleNamespace(center=SimpleNamespace(position=SimpleNamespace(x=1, y=2))))]))
+        no_size = SimpleNamespace(bbox=SimpleNamespace(center=SimpleNamespace(position=SimpleNamespace(x=1, y=2))))
+        from_detection2d_array(SimpleNamespace(detections=[no_size]))
     with pytest.raises(TypeError, match="not a known detector message"):
         from_detector_message(SimpleNamespace(foo=1))
     assert from_detector_message(SimpleNamespace(detections=[])) == []

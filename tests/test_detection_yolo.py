@@ -270,7 +270,8 @@ def _with_in_graph_decoding(src: Path, dst: Path, layout: str) -> Path:
         t = node("Reshape", [t, const(f"sh2{k}", np.array([1, n, 5 + c], np.int64))], f"f{k}")
 
         def sl(lo: int, hi: int, name: str, k: int = k, t: str = t) -> str:
-            return node("Slice", [t, const(f"{name}lo{k}", np.array([lo], np.int64)), const(f"{name}hi{k}", np.array([hi], np.int64)),
+            return node("Slice", [t, const(f"{name}lo{k}", np.array([lo], np.int64)),
+                                  const(f"{name}hi{k}", np.array([hi], np.int64)),
                                   const(f"{name}ax{k}", np.array([2], np.int64))], f"{name}{k}")
 
         row, col, _ = np.meshgrid(np.arange(gh), np.arange(gw), np.arange(a), indexing="ij")

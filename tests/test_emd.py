@@ -175,7 +175,7 @@ def test_cv2_emd_suboptimal_where_ours_matches_pot(n: int) -> None:
         ours = gi.emd(pa, wa, pb, wb)
         assert _rel(ours, ref) <= RTOL
         errs.append((_cv2_emd(pa, wa, pb, wb) - ref) / ref)
-    print(f"cv2.EMD relative error on {n}-point 2-D signatures: {['%+.2e' % e for e in errs]}")
+    print(f"cv2.EMD relative error on {n}-point 2-D signatures: {[f'{e:+.2e}' for e in errs]}")
 
 
 def test_degenerate_lattice_matches_pot() -> None:

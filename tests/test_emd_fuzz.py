@@ -3,7 +3,8 @@ raise anything else (no Rust panic reaches Python)."""
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest

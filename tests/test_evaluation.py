@@ -9,10 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from gazeintent.apps.events import classify_events, table_i
 from gazeintent.apps.evaluation import add_arguments, kappa, main, match_selections
+from gazeintent.apps.events import classify_events, table_i
 from gazeintent.method.types import Selection
-
 
 
 def test_event_categories_follow_the_priority():
@@ -55,7 +54,7 @@ def test_eval_quick_writes_all_tables(tmp_path, capsys):
     assert set(obs["kappa"]) == {"cup", "shuttle"}
     for o in ("cup", "shuttle"):
         assert set(obs["kappa"][o]) == {"emd", "emd_px", "kl", "bhattacharyya", "fixation", "fixation_online", "hitscan"}
-        for m, ks in obs["kappa"][o].items():
+        for ks in obs["kappa"][o].values():
             assert len(ks) == 1 and -1.0 <= ks[0] <= 1.0
         t = obs["table_i"][o]
         assert t["fixation"]["percent"]["deletion_algo"] is None  # n/a, as in the paper

@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazeintent.apps import evaluation_real as er, realdata
-from gazeintent.method import classifiers
+from gazeintent.apps import evaluation_real as er
+from gazeintent.apps import realdata
 from gazeintent.apps.realdata import NOTHING
+from gazeintent.method import classifiers
 from gazeintent.method.types import Decision, Detection, EyeEvent, Frame, GazeSample
 
 
@@ -125,7 +126,7 @@ def test_quick_real_run_through_the_cli(shared_data: Path, tmp_path: Path, regis
         e = real["clips"][name]
         assert e["failed"] == {}
         assert set(e["results"]) == {"hand"} and set(e["results"]["hand"]) == set(real["methods"])
-        for m, s in e["results"]["hand"].items():
+        for s in e["results"]["hand"].values():
             assert set(s["offsets"]) == set(real["offsets"]) and s["n_offsets"] == 2
             for sc in s["offsets"].values():
                 assert 0.0 <= sc["accuracy"] <= 1.0 and sc["looks"] > 0 and 0 <= sc["looks_missed"] <= sc["looks"]

@@ -16,9 +16,9 @@ from gazeintent.method.baselines import (
 )
 from gazeintent.method.camera import (
     LUND2013_SCREEN,
+    CameraIntrinsics,
     NEON_SCENE_1600x1200,
     PUPIL_CORE_WORLD_1280x720,
-    CameraIntrinsics,
 )
 from gazeintent.method.types import Detection, GazeSample
 
@@ -180,7 +180,7 @@ def test_fixation_classifier_inside_outside_and_saccade() -> None:
     # second box has no track_id → its list index (1) names it
     t = 0.0
     decisions = []
-    for frame in range(12):  # 12 frames × 5 samples at 200 Hz on the cup
+    for _frame in range(12):  # 12 frames × 5 samples at 200 Hz on the cup
         gaze = [GazeSample(t + k * 0.005, 600.0, 360.0, 0.95) for k in range(5)]
         t += 0.025
         decisions.append(clf.update(None, boxes, gaze))

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazeintent.method.gesture import PUPIL_BLINK_EVENT_PADDING, GestureConfig
 from gazeintent.apps.validate_fixations import (
     gesture_on_real_blinks,
     load_lund,
@@ -19,6 +18,7 @@ from gazeintent.apps.validate_fixations import (
     validate_lund,
     validate_pupil_export,
 )
+from gazeintent.method.gesture import PUPIL_BLINK_EVENT_PADDING, GestureConfig
 
 
 def _rec_a(shared_data: Path) -> Path:

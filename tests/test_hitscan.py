@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from gazeintent.method.baselines import HitScanClassifier
 from gazeintent.method.types import Detection, Frame, GazeSample
-
-import numpy as np
 
 CUP = Detection(100, 100, 200, 200, "cup", track_id=1)
 BOTTLE = Detection(300, 100, 400, 200, "bottle", track_id=2)

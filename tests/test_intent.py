@@ -8,15 +8,13 @@ import math
 import numpy as np
 import pytest
 
-import gazeintent
 import _reference_kernels as ref
+import gazeintent
+from gazeintent.apps.scene import table_scene
 from gazeintent.method.hypothesis import HypothesisCache, crop_box
 from gazeintent.method.intent import GazeEMD
-from gazeintent.apps.scene import table_scene
 from gazeintent.method.types import Detection, EyeEvent, EyeEventKind, Frame, GazeSample
 from gazeintent.method.window import GazeWindow
-
-
 
 
 @pytest.fixture(scope="module")
@@ -284,7 +282,9 @@ def test_emd_kernels_match_reference():
     pa, pb = rng.uniform(0, 2, (5, 40)), rng.uniform(0, 2, (5, 30))
     wa, wb = np.full((5, 40), 1 / 40), np.full((5, 30), 1 / 30)
     np.testing.assert_allclose(gazeintent._core.emd_batch(pa, wa, pb, wb), ref.emd_batch(pa, wa, pb, wb), rtol=1e-9)
-    p = rng.uniform(0, 1, 12); q = rng.uniform(0, 1, 12); q[3] = 0
+    p = rng.uniform(0, 1, 12)
+    q = rng.uniform(0, 1, 12)
+    q[3] = 0
     p, q = p / p.sum(), q / q.sum()
     assert gazeintent._core.kl_divergence(p, q) == pytest.approx(ref.kl_divergence(p, q), rel=1e-5)
     assert gazeintent._core.bhattacharyya(p, q) == pytest.approx(ref.bhattacharyya(p, q), rel=1e-5)

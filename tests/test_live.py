@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gazeintent.apps.live import LiveLoop, sim_source
-from gazeintent.method.pipeline import Pipeline
 from gazeintent.adapters.recording import BagWriter, replay_bag, rerun
 from gazeintent.adapters.sources import PupilRecording
+from gazeintent.apps.live import LiveLoop, sim_source
+from gazeintent.method.pipeline import Pipeline
 from gazeintent.method.types import Decision, GazeSample, Selection
 
 pytestmark = pytest.mark.timeout(180)
@@ -43,9 +43,9 @@ def _stop_when_finished(standin: Any, stop: threading.Event) -> threading.Thread
 
 
 def test_sim_pipeline_selects_the_looked_at_objects(tmp_path: Path) -> None:
+    from gazeintent.adapters.robot import PickExecutor, PickStatus, load_pick_config, make_link
     from gazeintent.method.gesture import GestureConfig, GestureConfirmer
     from gazeintent.method.intent import GazeEMD
-    from gazeintent.adapters.robot import PickExecutor, PickStatus, load_pick_config, make_link
 
     src, standin, scene, rec = sim_source(speed=3.0, attempts=3, seed=2)
     boxes = scene.detections()
@@ -89,7 +89,8 @@ def test_sim_pipeline_selects_the_looked_at_objects(tmp_path: Path) -> None:
     assert [s.track_id for s in res.selections] == [s.track_id for s in loop.selections]
     import argparse
 
-    from gazeintent.adapters.recording import add_arguments, main as replay_main
+    from gazeintent.adapters.recording import add_arguments
+    from gazeintent.adapters.recording import main as replay_main
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)
@@ -152,8 +153,8 @@ def test_run_command_ctrl_c_shuts_down_cleanly(tmp_path: Path) -> None:
 def test_recording_source_kinds(shared_data: Path, tmp_path: Path) -> None:
     import argparse
 
-    from gazeintent.apps.live import _default_gesture, _recording_source
     from gazeintent.adapters.sources import NeonRecording
+    from gazeintent.apps.live import _default_gesture, _recording_source
 
     pytest.importorskip("pupil_labs.neon_recording", reason="NeonRecording needs the neon extra")
     args = argparse.Namespace(frame_size=None, speed=None)
@@ -282,7 +283,6 @@ def test_a_clock_epoch_of_the_source_is_recorded_in_the_bag(tmp_path: Path) -> N
     """Another client sets Pupil Capture's clock back while we record: the source re-bases its
     timestamps (a new clock epoch) and the session bag says so."""
     from _pupil_helpers import request, wait_until
-
     from gazeintent.adapters.recording import SourceEvent
     from gazeintent.adapters.sources import PupilCapture, PupilCaptureStandIn, synthetic_timeline
 

@@ -69,14 +69,16 @@ def _dry_run_config() -> Any:
     return parse_pick_config(tomllib.loads(example_toml(dry_run=True)), source="picks-example --dry-run")
 
 
-def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_the_trees(shared_data: Path, tmp_path: Path) -> None:
+def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_the_trees(
+    shared_data: Path, tmp_path: Path
+) -> None:
     from gazeintent.adapters.detection.models import ModelUnavailableError, load_default_detector
-    from gazeintent.method.gesture import GestureConfig
-    from gazeintent.apps.live import LiveLoop, make_pipeline
     from gazeintent.adapters.recording import BagWriter, replay_bag
     from gazeintent.adapters.robot import PickExecutor, make_link
     from gazeintent.adapters.sources.pupil_capture import PupilCapture
     from gazeintent.adapters.sources.standin import PupilCaptureStandIn
+    from gazeintent.apps.live import LiveLoop, make_pipeline
+    from gazeintent.method.gesture import GestureConfig
     from gazeintent.method.types import Decision
 
     try:

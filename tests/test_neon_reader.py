@@ -12,6 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+
 from gazeintent.adapters.sources.neon import (
     NEON_EXTRA_INSTALL,
     NeonRecording,
@@ -163,7 +164,8 @@ def test_neon_fixations_and_saccades(shared_data: Path, neon_extra: object) -> N
     np.testing.assert_allclose([f.y for f in rec.fixations], ev["mean_gaze_y"][fix_rows].astype(float) - offset[1], atol=2e-3)
     np.testing.assert_allclose([f.start_x for f in rec.fixations], ev["start_gaze_x"][fix_rows].astype(float), atol=2e-3)
     np.testing.assert_array_equal([s.start for s in rec.saccades], ev["start_timestamp_ns"][sac_rows].astype(np.int64) * 1e-9)
-    np.testing.assert_allclose([s.amplitude_deg for s in rec.saccades], ev["amplitude_angle_deg"][sac_rows].astype(float), atol=2e-3)
+    np.testing.assert_allclose([s.amplitude_deg for s in rec.saccades], ev["amplitude_angle_deg"][sac_rows].astype(float),
+                               atol=2e-3)
     assert [e[1] for e in rec.events] == ["recording.begin", "recording.end"]
     clip = NeonRecording(shared_data / CLIP / "raw", speed=None, frames=False)
     assert clip.fixations == [] and clip.saccades == [] and clip.blinks == []  # this part has none

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from gazeintent.apps.cli import main
 from gazeintent.adapters.detection.coco import COCO_NAMES
 from gazeintent.adapters.robot import UR_JOINT_NAMES, LinkTopics, load_pick_config
 from gazeintent.adapters.robot.config import check_velocity
 from gazeintent.adapters.robot.executor import build_trajectory
+from gazeintent.apps.cli import main
 from gazeintent.apps.picks_example import HOME
 from gazeintent.apps.robot_sim import plan
 from gazeintent.apps.scene import table_scene

@@ -144,7 +144,8 @@ def test_config_validation() -> None:
         GazeEMDConfig.for_measure("kl", "2d")
     with pytest.raises(TypeError, match="unknown"):
         GazeEMDConfig.for_measure("emd", colour="red")
-    assert GazeEMD(config=GazeEMDConfig.for_measure("bhattacharyya")).threshold == MEASURE_DEFAULTS[("bhattacharyya", "radial")][1]
+    bhattacharyya = GazeEMD(config=GazeEMDConfig.for_measure("bhattacharyya"))
+    assert bhattacharyya.threshold == MEASURE_DEFAULTS[("bhattacharyya", "radial")][1]
 
 
 def test_decision_timestamps_follow_the_gaze_for_every_classifier() -> None:

@@ -279,6 +279,7 @@ def test_neon_loader_round_trip(shared_data):
 
 def test_pi_loader_round_trip_and_overlay_mask(shared_data):
     import csv
+
     import cv2
 
     c = _clip(shared_data, rd.PI_CLIP)

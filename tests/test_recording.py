@@ -14,9 +14,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gazeintent.adapters.recording import (
+    TOPICS,
+    BagReader,
+    BagWriter,
+    Detections,
+    H264Decoder,
+    add_arguments,
+    make_typestore,
+    replay_bag,
+)
+from gazeintent.adapters.recording import main as replay_main
 from gazeintent.adapters.sources.standin import card_image
-from gazeintent.adapters.recording import (BagReader, BagWriter, Detections, H264Decoder, TOPICS, add_arguments,
-                                  main as replay_main, make_typestore, replay_bag)
 from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
 pytestmark = pytest.mark.timeout(120)
@@ -264,8 +273,8 @@ def test_frame_rate_and_quality_settings(tmp_path: Path) -> None:
 def test_run_options_reach_the_writer() -> None:
     import argparse
 
-    from gazeintent.apps.live import add_arguments as run_arguments
     from gazeintent.adapters.recording import bag_writer_options
+    from gazeintent.apps.live import add_arguments as run_arguments
 
     parser = argparse.ArgumentParser()
     run_arguments(parser)
@@ -500,9 +509,9 @@ def _neon_items(d: Path) -> tuple[list, list[np.ndarray], dict[int, tuple[float,
     frames = [clip.frame(i) for i in range(clip.n_frames)]
     boxes = {i: (b.x0, b.y0, b.x1, b.y1) for i, objs in enumerate(clip.boxes) for b in [objs["cell phone"]]}
     events: list = []
-    for i, t in enumerate(clip.frame_timestamps.tolist()):
-        events.append((t, 0, Frame(t, i, frames[i])))
-        events.append((t, 1, Detections(t, i, (Detection(*boxes[i], "cell phone", 1.0, 67, 1),))))
+    for i, ft in enumerate(clip.frame_timestamps.tolist()):
+        events.append((ft, 0, Frame(ft, i, frames[i])))
+        events.append((ft, 1, Detections(ft, i, (Detection(*boxes[i], "cell phone", 1.0, 67, 1),))))
     for s, f in zip(clip.samples, clip.sample_frame.tolist()):
         b = boxes[f]
         inside = b[0] <= s.x <= b[2] and b[1] <= s.y <= b[3]

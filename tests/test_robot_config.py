@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 import yaml
 
-from gazeintent.adapters.robot import PickConfigError, UR_JOINT_NAMES, load_pick_config, parse_pick_config
+from gazeintent.adapters.robot import UR_JOINT_NAMES, PickConfigError, load_pick_config, parse_pick_config
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "python" / "gazeintent" / "adapters" / "robot" / "picks_example.toml"
 HOME = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
@@ -80,8 +80,10 @@ APPROACH = ["objects", "cup", "approach"]
         (APPROACH + [0, "positions"], [0.0] * 5, r"approach\[0\]\.positions: expected 6 positions .* got 5"),
         (APPROACH + [1, "time_from_start"], 0.5, r"approach\[1\]\.time_from_start: times must increase strictly"),
         (APPROACH + [0, "time_from_start"], 0.0, r"approach\[0\]\.time_from_start: times must increase"),
-        (APPROACH + [1, "positions"], [0.2, -1.4, 3.5, -1.5, -1.57, 0.0], r"approach\[1\]: elbow_joint = 3\.5000 rad is outside its joint limits"),
-        (APPROACH + [1, "positions"], [1.5, -1.4, 1.4, -1.5, -1.57, 0.0], r"approach\[1\]: shoulder_pan_joint would move .* above its max_velocity"),
+        (APPROACH + [1, "positions"], [0.2, -1.4, 3.5, -1.5, -1.57, 0.0],
+         r"approach\[1\]: elbow_joint = 3\.5000 rad is outside its joint limits"),
+        (APPROACH + [1, "positions"], [1.5, -1.4, 1.4, -1.5, -1.57, 0.0],
+         r"approach\[1\]: shoulder_pan_joint would move .* above its max_velocity"),
         (["objects", "cup", "retreat", 0, "time_from_start"], 0.05, r"retreat\[0\]: .* above its max_velocity"),
         (APPROACH + [0, "positions"], [0.1, "x", 1.5, -1.5, -1.57, 0.0], r"positions\[1\]: expected a number"),
         (APPROACH + [0, "positions"], [0.1, float("nan"), 1.5, -1.5, -1.57, 0.0], r"positions\[1\]: must be finite"),

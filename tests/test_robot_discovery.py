@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
 from gazeintent.adapters.robot import LinkError
 from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.dds_link import (

@@ -26,7 +26,7 @@ import pytest
 from cyclonedds.domain import DomainParticipant
 from rosbags.typesys import Stores
 
-from gazeintent.adapters.robot import PickExecutor, PickStatus, UR_JOINT_NAMES, make_link, parse_pick_config, use_loopback
+from gazeintent.adapters.robot import UR_JOINT_NAMES, PickExecutor, PickStatus, make_link, parse_pick_config, use_loopback
 from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.executor import build_trajectory
 from gazeintent.adapters.robot.link import RobotLink

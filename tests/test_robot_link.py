@@ -11,7 +11,13 @@ import pytest
 
 from gazeintent.adapters.robot import LinkError, LinkTopics, make_link, use_loopback
 from gazeintent.adapters.robot import link as link_mod
-from gazeintent.adapters.robot.link import dds_topic_name, decision_json, loopback_config_path, selection_detection, selection_json
+from gazeintent.adapters.robot.link import (
+    dds_topic_name,
+    decision_json,
+    loopback_config_path,
+    selection_detection,
+    selection_json,
+)
 from gazeintent.method.types import Decision, Detection, Selection
 
 use_loopback()
@@ -46,7 +52,8 @@ def test_none_link_logs_and_receives_nothing(caplog: pytest.LogCaptureFixture) -
     with caplog.at_level("INFO"):
         link.publish_selection(sel)
         link.publish_gripper(0.5)
-    assert [t for t, _ in link.sent] == ["/gazeintent/selection", "/gazeintent/selection_detection", "/gazeintent/gripper_command"]
+    assert [t for t, _ in link.sent] == ["/gazeintent/selection", "/gazeintent/selection_detection",
+                                         "/gazeintent/gripper_command"]
     assert "would publish on /gazeintent/selection" in caplog.text
     assert link.trajectory_subscriber_count() == 0
     assert not link.wait_for_trajectory_subscriber(0.05)

@@ -65,12 +65,14 @@ def samples() -> dict[str, Any]:
         "String_empty": m.String(""),
         "Float64": m.Float64(0.8),
         "Detection2D": det,
-        "Detection2DArray": m.Detection2DArray(header=m.Header(stamp=stamp(), frame_id="cam"), detections=[det, m.Detection2D(id="a")]),
+        "Detection2DArray": m.Detection2DArray(header=m.Header(stamp=stamp(), frame_id="cam"),
+                                               detections=[det, m.Detection2D(id="a")]),
         "JointTrajectory": m.JointTrajectory(
             header=m.Header(stamp=m.Time(0, 0), frame_id=""),
             joint_names=joints,
             points=[
-                m.JointTrajectoryPoint(positions=[rng.uniform(-3, 3) for _ in joints], time_from_start=m.duration_from_seconds(0.5)),
+                m.JointTrajectoryPoint(positions=[rng.uniform(-3, 3) for _ in joints],
+                                       time_from_start=m.duration_from_seconds(0.5)),
                 m.JointTrajectoryPoint(
                     positions=[rng.uniform(-3, 3) for _ in joints], velocities=[0.0] * 6, accelerations=[],
                     effort=[], time_from_start=m.duration_from_seconds(1.25),

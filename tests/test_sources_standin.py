@@ -14,12 +14,11 @@ import numpy as np
 import pytest
 import zmq
 
+from _pupil_helpers import free_port, pack, request, wait_until
 from gazeintent.adapters.sources import PupilCapture, PupilCaptureStandIn, synthetic_timeline, timeline_from_recording
 from gazeintent.adapters.sources.pupil_capture import MalformedMessage, decode_frame
 from gazeintent.adapters.sources.standin import card_image
 from gazeintent.method.types import EyeEvent, EyeEventKind, Frame, GazeSample
-
-from _pupil_helpers import free_port, pack, request, wait_until
 
 pytestmark = pytest.mark.timeout(60)
 
