@@ -47,7 +47,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Any, Literal
 
 import numpy as np
 import yaml
@@ -113,7 +113,7 @@ float64 closure_end
 float64 timestamp  # s, on the delivered (re-based) timeline
 string kind        # outage | clock_epoch
 string detail
-""",
+""",  # noqa: E501  (the .msg text keeps its comment lines whole)
 }
 
 # foxglove_msgs (github.com/foxglove/schemas, ros2/*.msg): the types Foxglove's Image panel
@@ -208,7 +208,7 @@ class SourceEvent:
     detail: str
 
 
-BagItem = Union[GazeSample, EyeEvent, Frame, Detections, Decision, Selection, SourceEvent]
+BagItem = GazeSample | EyeEvent | Frame | Detections | Decision | Selection | SourceEvent
 
 
 def make_typestore() -> Any:

@@ -55,7 +55,8 @@ from gazeintent.apps.cli_args import (
 from gazeintent.adapters.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.method.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
-__all__ = ["LiveLoop", "make_pipeline", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source", "add_arguments", "main"]
+__all__ = ["LiveLoop", "make_pipeline", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source",
+           "add_arguments", "main"]
 
 log = logging.getLogger(__name__)
 

@@ -439,7 +439,8 @@ class PupilCapture(GazeSource):
             if len(parts) != 2:
                 raise MalformedMessage("part_count", f"{topic}: {len(parts)} parts, gaze has 2")
             if self._frame_size is None:
-                raise MalformedMessage("no_frame_size", "gaze before the first world frame: give the frame size (gazeintent run --frame-size W H, PupilCapture(frame_size=...))")
+                raise MalformedMessage("no_frame_size", "gaze before the first world frame: give the frame size "
+                                       "(gazeintent run --frame-size W H, PupilCapture(frame_size=...))")
             gaze = parse_gaze(payload, self._frame_size)
             self._emit(gaze, self._shift_for(gaze.timestamp))
         elif topic.startswith("frame.world"):
