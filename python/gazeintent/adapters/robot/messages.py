@@ -22,6 +22,7 @@ from typing import Any
 
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl import types as t
+from gazeintent.adapters.ros_messages import MSG_DEFS
 
 if typing.TYPE_CHECKING:
     # cyclonedds builds ``t.sequence[T]`` and ``t.array[T, n]`` at run time (``__class_getitem__``)
@@ -30,7 +31,6 @@ if typing.TYPE_CHECKING:
     from collections.abc import Sequence as sequence
 else:
     sequence = t.sequence
-from gazeintent.adapters.ros_messages import MSG_DEFS
 
 __all__ = [
     "Time",
