@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from gazeintent.method.pipeline import DetectFn, Pipeline, TrackedFrame
+from gazeintent.adapters.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.apps.cli_args import (
     frame_dim,
     int_range,
@@ -52,7 +52,7 @@ from gazeintent.apps.cli_args import (
     port,
     positive_float,
 )
-from gazeintent.adapters.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
+from gazeintent.method.pipeline import DetectFn, Pipeline, TrackedFrame
 from gazeintent.method.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
 __all__ = ["LiveLoop", "make_pipeline", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source",
@@ -543,10 +543,10 @@ def sim_source(speed: float = 1.0, attempts: int = 6, seed: int = 1) -> tuple[Ga
     Returns (source, stand-in, scene, simulated recording); stop the stand-in after closing the
     source.
     """
-    from gazeintent.apps.scene import table_scene
-    from gazeintent.apps.simulate import interaction_script, make_participant, simulate
     from gazeintent.adapters.sources.pupil_capture import PupilCapture
     from gazeintent.adapters.sources.standin import PupilCaptureStandIn, timeline_from_samples
+    from gazeintent.apps.scene import table_scene
+    from gazeintent.apps.simulate import interaction_script, make_participant, simulate
     from gazeintent.method.types import EyeEventKind
 
     scene = table_scene()

@@ -22,6 +22,7 @@ from typing import Any
 
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl import types as t
+
 from gazeintent.adapters.ros_messages import MSG_DEFS
 
 if typing.TYPE_CHECKING:
@@ -323,7 +324,7 @@ def rosbags_typestore(store: Any = None) -> Any:
     ``store`` is a ``rosbags.typesys.Stores`` member (e.g. ``Stores.ROS2_JAZZY``). Used for writing
     rosbag2 recordings of what gazeintent publishes and for cross-checking our serialisation.
     """
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE if store is None else store)
     types: dict[str, Any] = {}

@@ -42,7 +42,6 @@ import msgpack
 import numpy as np
 import zmq
 
-
 __all__ = ["TimelineEvent", "PupilCaptureStandIn", "timeline_from_recording", "timeline_from_samples",
            "synthetic_timeline", "gaze_payload", "blink_events", "card_image"]
 
