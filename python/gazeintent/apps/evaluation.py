@@ -32,7 +32,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from tqdm import tqdm
@@ -65,6 +65,8 @@ __all__ = [
     "add_arguments",
     "main",
 ]
+
+_K = TypeVar("_K")  # how run_recording's caller names its classifiers (a method name, a tuning variant)
 
 log = logging.getLogger(__name__)
 
@@ -147,10 +149,10 @@ def default_classifiers(seed: int, rec: Recording | None = None, methods: Sequen
 
 def run_recording(
     rec: Recording,
-    classifiers: dict[str, Classifier],
+    classifiers: Mapping[_K, Classifier],
     focus_id: int | None = None,
-    confirmers: dict[str, Confirmer] | None = None,
-) -> dict[str, RunResult]:
+    confirmers: Mapping[_K, Confirmer] | None = None,
+) -> dict[_K, RunResult]:
     """Feed the recording (:meth:`Recording.items`: 30 fps frames with their jittered boxes, eye
     events, 200 Hz gaze) through one :class:`~gazeintent.method.pipeline.Pipeline` per classifier —
     the same per-sample step as the live loop — with that classifier's gesture confirmer from
@@ -161,7 +163,7 @@ def run_recording(
     n = len(rec)
     pred = {k: np.full(n, -1, dtype=np.int64) for k in classifiers}
     dist = {k: np.full(n, math.inf) for k in classifiers}
-    sels: dict[str, list[Selection]] = {k: [] for k in classifiers}
+    sels: dict[_K, list[Selection]] = {k: [] for k in classifiers}
     i = 0
     for item in rec.items():
         is_gaze = isinstance(item, GazeSample)
@@ -293,11 +295,11 @@ def interaction_experiment(cfg: EvalConfig, progress: bool = True) -> dict[str, 
         rec = simulate(scene, script, make_participant(ps * 10 + 9, duration_hint=cfg.attempts * 4.0))
         res = run_recording(rec, {"emd": GazeEMD(seed=ps)}, confirmers={"emd": GestureConfirmer()})
         selections = res["emd"].selections
-        m = match_selections(selections, rec.closures)
-        m["closure_durations_s"] = [round(b - a, 3) for a, b, _ in rec.closures]  # type: ignore[assignment]
+        counts = match_selections(selections, rec.closures)
+        m: dict[str, Any] = {**counts, "closure_durations_s": [round(b - a, 3) for a, b, _ in rec.closures]}
         per_participant.append(m)
         for key in total:
-            total[key] += m[key]
+            total[key] += counts[key]
     made = total["correct"] + total["deletion_classification"]
     return {
         "table_ii": total,
@@ -344,9 +346,9 @@ def tune(
                            signature=signature)
                 for v in variants
             }
-            res = run_recording(rec, dict(clfs), focus_id=1)  # type: ignore[arg-type]
+            res = run_recording(rec, clfs, focus_id=1)
             for v in variants:
-                dists[v].append((res[v].dist, rec.label == 1, ~rec.blink))  # type: ignore[index]
+                dists[v].append((res[v].dist, rec.label == 1, ~rec.blink))
         for v in variants:
             finite = np.concatenate([d[0][np.isfinite(d[0])] for d in dists[v]])
             ths = np.unique(np.quantile(finite, np.linspace(0.02, 0.98, 97)))

@@ -214,10 +214,10 @@ def observing_script(object_id: int, rng: np.random.Generator, observe_s: float 
     shuffled in a few chunks)."""
     segs = [Segment("away_far", 0.6), Segment("observe", observe_s, object_id)]
     n = 4
-    kinds = ["away_far", "away_close"] * (n // 2)
+    kinds: list[SegmentKind] = ["away_far", "away_close"] * (n // 2)
     rng.shuffle(kinds)
     for kd in kinds:
-        segs.append(Segment(kd, away_s / n, object_id if kd == "away_close" else None))  # type: ignore[arg-type]
+        segs.append(Segment(kd, away_s / n, object_id if kd == "away_close" else None))
     return segs
 
 
@@ -268,14 +268,20 @@ def object_attention_map(scene: Scene, obj: SceneObject) -> tuple[np.ndarray, np
     return cdf, coords
 
 
+def _segment_object(scene: Scene, seg: Segment) -> SceneObject:
+    if seg.object_id is None:
+        raise ValueError(f"a {seg.kind!r} segment needs the object_id of the object it is about")
+    return scene.by_id(int(seg.object_id))
+
+
 def _target(scene: Scene, seg: Segment, rng: np.random.Generator) -> tuple[float, float]:
     if seg.kind in ("observe", "close"):
-        obj = scene.by_id(int(seg.object_id))  # type: ignore[arg-type]
+        obj = _segment_object(scene, seg)
         cdf, coords = object_attention_map(scene, obj)
         j = int(np.searchsorted(cdf, rng.random()))
         return float(coords[j, 0] + rng.uniform(-0.5, 0.5)), float(coords[j, 1] + rng.uniform(-0.5, 0.5))
     if seg.kind == "away_close":
-        x0, y0, x1, y1 = scene.by_id(int(seg.object_id)).box  # type: ignore[arg-type]
+        x0, y0, x1, y1 = _segment_object(scene, seg).box
         d = rng.uniform(10.0, 45.0)
         side = int(rng.integers(4))
         if side == 0:
