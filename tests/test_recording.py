@@ -12,10 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gazeintent.adapters.sources.standin import card_image
-from gazeintent.adapters.recording import BagReader, BagWriter, Detections, H264Decoder, TOPICS, replay_bag
+from gazeintent.adapters.recording import (
+    TOPICS,
+    BagReader,
+    BagWriter,
+    Detections,
+    H264Decoder,
+    replay_bag,
+)
 from gazeintent.adapters.ros_messages import from_rosbags, typestore
-from gazeintent.apps.replay import add_arguments, main as replay_main
+from gazeintent.adapters.sources.standin import card_image
+from gazeintent.apps.replay import add_arguments
+from gazeintent.apps.replay import main as replay_main
 from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
 pytestmark = pytest.mark.timeout(120)
@@ -410,9 +418,9 @@ def _neon_items(d: Path) -> tuple[list, list[np.ndarray], dict[int, tuple[float,
     frames = [clip.frame(i) for i in range(clip.n_frames)]
     boxes = {i: (b.x0, b.y0, b.x1, b.y1) for i, objs in enumerate(clip.boxes) for b in [objs["cell phone"]]}
     events: list = []
-    for i, t in enumerate(clip.frame_timestamps.tolist()):
-        events.append((t, 0, Frame(t, i, frames[i])))
-        events.append((t, 1, Detections(t, i, (Detection(*boxes[i], "cell phone", 1.0, 67, 1),))))
+    for i, ft in enumerate(clip.frame_timestamps.tolist()):
+        events.append((ft, 0, Frame(ft, i, frames[i])))
+        events.append((ft, 1, Detections(ft, i, (Detection(*boxes[i], "cell phone", 1.0, 67, 1),))))
     for s, f in zip(clip.samples, clip.sample_frame.tolist()):
         b = boxes[f]
         inside = b[0] <= s.x <= b[2] and b[1] <= s.y <= b[3]

@@ -25,7 +25,7 @@ from typing import Any
 import pytest
 from cyclonedds.domain import DomainParticipant
 
-from gazeintent.adapters.robot import PickExecutor, PickStatus, UR_JOINT_NAMES, make_link, parse_pick_config, use_loopback
+from gazeintent.adapters.robot import UR_JOINT_NAMES, PickExecutor, PickStatus, make_link, parse_pick_config, use_loopback
 from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.executor import build_trajectory
 from gazeintent.adapters.robot.link import RobotLink

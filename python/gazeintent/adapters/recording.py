@@ -19,9 +19,9 @@ What a bag holds (topic: message type — content):
 Frames use standard types so Foxglove (and, for JPEG, ``rqt_image_view``) shows them; the rest
 are small ``gazeintent_msgs`` types and the ``foxglove_msgs`` types (defined with every other
 message in :mod:`gazeintent.adapters.ros_messages`; rosbags embeds them in the MCAP schemas, so
-``ros2 bag info``/Foxglove can decode them without our package). Times inside messages are float64 seconds on the eye tracker's clock, exactly as the
-items carry them; the bag's log time is the wall clock at writing (strictly increasing, so a
-replay reproduces the write order).
+``ros2 bag info``/Foxglove can decode them without our package). Times inside messages are float64
+seconds on the eye tracker's clock, exactly as the items carry them; the bag's log time is the wall
+clock at writing (strictly increasing, so a replay reproduces the write order).
 
 H.264 (libx264 through PyAV, ``tune=zerolatency``: no B-frames, one Annex B access unit per
 message, SPS/PPS in front of every IDR, as Foxglove's ``CompressedVideo`` asks) is ~14× smaller
@@ -47,7 +47,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Any, Literal
 
 import numpy as np
 import yaml
@@ -94,7 +94,7 @@ class SourceEvent:
     detail: str
 
 
-BagItem = Union[GazeSample, EyeEvent, Frame, Detections, Decision, Selection, SourceEvent]
+BagItem = GazeSample | EyeEvent | Frame | Detections | Decision | Selection | SourceEvent
 
 
 def _stamp(store: Any, t: float) -> Any:

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from gazeintent.method.pipeline import DetectFn, Pipeline, TrackedFrame
+from gazeintent.adapters.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.apps.cli_args import (
     frame_dim,
     int_range,
@@ -52,10 +52,11 @@ from gazeintent.apps.cli_args import (
     port,
     positive_float,
 )
-from gazeintent.adapters.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
+from gazeintent.method.pipeline import DetectFn, Pipeline, TrackedFrame
 from gazeintent.method.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
-__all__ = ["LiveLoop", "make_pipeline", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source", "add_arguments", "main"]
+__all__ = ["LiveLoop", "make_pipeline", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source",
+           "add_arguments", "main"]
 
 log = logging.getLogger(__name__)
 
@@ -165,6 +166,7 @@ class DetectionWorker:
                 if self._stop:
                     return
                 frame, self._slot = self._slot, None
+            assert frame is not None  # the wait above ends on a frame or on stop
             try:
                 tracked = self.track(frame)
             except Exception as e:  # a detector failure must not stop the loop
@@ -399,7 +401,7 @@ class LiveLoop:
         else:
             target = f"{d.label or ''}#{d.target}"
         errors = self.errors.snapshot()
-        if self.video is not None and getattr(self.video, "dropped", 0):
+        if self.video is not None and getattr(self.video, "dropped", 0) > 0:
             errors["video frames dropped"] = self.video.dropped
         if self.recorder is not None and self.recorder.dropped:
             errors["recorder_dropped"] = self.recorder.dropped
@@ -541,10 +543,10 @@ def sim_source(speed: float = 1.0, attempts: int = 6, seed: int = 1) -> tuple[Ga
     Returns (source, stand-in, scene, simulated recording); stop the stand-in after closing the
     source.
     """
-    from gazeintent.apps.scene import table_scene
-    from gazeintent.apps.simulate import interaction_script, make_participant, simulate
     from gazeintent.adapters.sources.pupil_capture import PupilCapture
     from gazeintent.adapters.sources.standin import PupilCaptureStandIn, timeline_from_samples
+    from gazeintent.apps.scene import table_scene
+    from gazeintent.apps.simulate import interaction_script, make_participant, simulate
     from gazeintent.method.types import EyeEventKind
 
     scene = table_scene()
@@ -566,7 +568,7 @@ def _recording_source(path: Path, args: argparse.Namespace) -> GazeSource:
     from gazeintent.adapters.sources.pupil_recording import PupilRecording
 
     if (path / "gaze_positions.csv").is_file():
-        return PupilRecording(path, frame_size=tuple(args.frame_size or (1280, 720)), speed=args.speed)  # type: ignore[arg-type]
+        return PupilRecording(path, frame_size=tuple(args.frame_size or (1280, 720)), speed=args.speed)
     if any(path.glob("gaze ps*.raw")):
         return NeonRecording(path, speed=args.speed)
     if (path / "metadata.yaml").is_file():

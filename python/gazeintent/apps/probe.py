@@ -26,6 +26,7 @@ from cyclonedds.topic import Topic
 
 from gazeintent.adapters.robot.dds_link import DdsNode, ros_default_qos
 from gazeintent.adapters.robot.link import dds_topic_name
+from gazeintent.adapters.ros_messages import DdsMessage
 from gazeintent.apps.cli_args import int_range, positive_float
 
 __all__ = ["RawCapture", "Endpoint", "discovered_endpoints", "main"]
@@ -37,7 +38,7 @@ class RawCapture:
     ``samples`` is a list of ``(monotonic arrival time, bytes)``; :meth:`decoded` deserialises them.
     """
 
-    def __init__(self, participant: DomainParticipant, ros_name: str, data_type: type, reliable: bool = True) -> None:
+    def __init__(self, participant: DomainParticipant, ros_name: str, data_type: type[DdsMessage], reliable: bool = True) -> None:
         self.data_type = data_type
         self.samples: list[tuple[float, bytes]] = []
         self._cv = threading.Condition()
@@ -54,7 +55,7 @@ class RawCapture:
                 self._cv.notify_all()
 
         self._listener = Listener(on_data_available=on_data_available)
-        self._topic = Topic(participant, dds_topic_name(ros_name), data_type, qos=ros_default_qos())
+        self._topic: Topic[Any] = Topic(participant, dds_topic_name(ros_name), data_type, qos=ros_default_qos())
         self.reader = DataReader(participant, self._topic, qos=ros_default_qos(depth=100, reliable=reliable),
                                  listener=self._listener)
 
@@ -127,7 +128,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "as JSON lines. Discovery follows the same ROS_* variables as every gazeintent participant.")
     parser.add_argument("--domain-id", type=int_range(0, 232), default=None, help="DDS domain (default: $ROS_DOMAIN_ID or 0)")
     parser.add_argument("--wait", type=positive_float, default=2.0, help="seconds to listen (default 2)")
-    parser.add_argument("--until-topic", default=None, help="stop early once a publication on this DDS topic (e.g. rt/joint_states) is seen")
+    parser.add_argument("--until-topic", default=None,
+                        help="stop early once a publication on this DDS topic (e.g. rt/joint_states) is seen")
     parser.add_argument("--localhost", "--loopback", action="store_true",
                         help="this machine only (loopback), whatever ROS_* discovery variables or CYCLONEDDS_URI say")
 

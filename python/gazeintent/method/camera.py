@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "CameraIntrinsics",
@@ -125,7 +126,7 @@ class CameraIntrinsics:
         """The 3×3 camera matrix K."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    def normalized_to_pixels(self, nx: np.ndarray, ny: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def normalized_to_pixels(self, nx: np.ndarray | float, ny: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Pupil's normalised gaze (origin bottom-left, [0, 1]) → pixels (origin top-left)."""
         nxa, nya = _as_points(nx, ny)
         return nxa * self.width, (1.0 - nya) * self.height
@@ -239,7 +240,8 @@ class CameraIntrinsics:
         """Pixels → unit viewing rays in the camera frame, shape (N, 3) (z forward, y down)."""
         xu, yu = self.undistort_normalized(np.asarray(x), np.asarray(y))
         rays = np.stack([xu, yu, np.ones_like(xu)], axis=1)
-        return rays / np.linalg.norm(rays, axis=1, keepdims=True)
+        norms: npt.NDArray[np.float64] = np.linalg.norm(rays, axis=1, keepdims=True)
+        return rays / norms
 
     def angle_between(
         self,
@@ -260,7 +262,8 @@ def ray_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle in degrees between unit vectors, row by row (atan2 form: accurate for tiny angles)."""
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
     dot = np.sum(a * b, axis=-1)
-    return np.degrees(np.arctan2(cross, dot))
+    angle: npt.NDArray[np.float64] = np.degrees(np.arctan2(cross, dot))
+    return angle
 
 
 # Pupil Capture's default for "Pupil Cam1 ID2" at (1280, 720), cam_type "radial".
