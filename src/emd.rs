@@ -6,7 +6,6 @@
 //! All numeric work runs with the GIL released; a Rust panic (a bug) is turned into `RuntimeError`
 //! instead of reaching Python.
 
-
 use emd_core::divergence;
 use emd_core::emd::{Exact1d, Ground, Solver};
 use emd_core::nn::{Classifier, Measure, SigRef};
@@ -47,16 +46,22 @@ impl Arr<'_> {
 fn to_f64<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr<'py>> {
     let py = obj.py();
     if obj.is_none() {
-        return Err(PyTypeError::new_err(format!("{name}: expected an array, got None")));
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected an array, got None"
+        )));
     }
     let arr: Bound<'py, PyAny> = if obj.cast::<PyUntypedArray>().is_ok() {
         obj.clone()
     } else {
         py.import("numpy")?
             .call_method1("asarray", (obj,))
-            .map_err(|e| PyTypeError::new_err(format!("{name}: cannot be converted to an array ({e})")))?
+            .map_err(|e| {
+                PyTypeError::new_err(format!("{name}: cannot be converted to an array ({e})"))
+            })?
     };
-    let ua = arr.cast::<PyUntypedArray>().map_err(|_| PyTypeError::new_err(format!("{name}: expected a numpy array")))?;
+    let ua = arr
+        .cast::<PyUntypedArray>()
+        .map_err(|_| PyTypeError::new_err(format!("{name}: expected a numpy array")))?;
     let dt = ua.dtype();
     let f64_dt = numpy::dtype::<f64>(py);
     let arr = if dt.is_equiv_to(&f64_dt) {
@@ -72,14 +77,26 @@ fn to_f64<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr<'py>> {
             }
         }
     };
-    let a = arr.cast::<PyArrayDyn<f64>>().map_err(|_| PyTypeError::new_err(format!("{name}: expected a float64 array")))?;
-    let ro = a.try_readonly().map_err(|e| PyValueError::new_err(format!("{name}: cannot be read ({e})")))?;
+    let a = arr
+        .cast::<PyArrayDyn<f64>>()
+        .map_err(|_| PyTypeError::new_err(format!("{name}: expected a float64 array")))?;
+    let ro = a
+        .try_readonly()
+        .map_err(|e| PyValueError::new_err(format!("{name}: cannot be read ({e})")))?;
     let shape = ro.shape().to_vec();
     if ro.as_slice().is_ok() {
-        Ok(Arr { ro: Some(ro), owned: Vec::new(), shape })
+        Ok(Arr {
+            ro: Some(ro),
+            owned: Vec::new(),
+            shape,
+        })
     } else {
         let owned = ro.as_array().iter().copied().collect();
-        Ok(Arr { ro: None, owned, shape })
+        Ok(Arr {
+            ro: None,
+            owned,
+            shape,
+        })
     }
 }
 
@@ -92,7 +109,10 @@ fn need_ndim(a: &Arr<'_>, name: &str, allowed: &[usize]) -> PyResult<()> {
     if allowed.contains(&a.ndim()) {
         Ok(())
     } else {
-        Err(PyValueError::new_err(format!("{name}: expected ndim in {allowed:?}, got shape {:?}", a.shape)))
+        Err(PyValueError::new_err(format!(
+            "{name}: expected ndim in {allowed:?}, got shape {:?}",
+            a.shape
+        )))
     }
 }
 
@@ -100,7 +120,10 @@ fn need_ndim(a: &Arr<'_>, name: &str, allowed: &[usize]) -> PyResult<()> {
 fn pos_dim(pos: &Arr<'_>, pname: &str, n: usize, wname: &str) -> PyResult<usize> {
     need_ndim(pos, pname, &[1, 2])?;
     if pos.shape[0] != n {
-        return Err(PyValueError::new_err(format!("{pname}: has {} entries but {wname} has {n} (shape mismatch)", pos.shape[0])));
+        return Err(PyValueError::new_err(format!(
+            "{pname}: has {} entries but {wname} has {n} (shape mismatch)",
+            pos.shape[0]
+        )));
     }
     Ok(if pos.ndim() == 1 { 1 } else { pos.shape[1] })
 }
@@ -130,7 +153,10 @@ fn signature<'py>(
     need_ndim(&v, "values", &[1, 2])?;
     let dim = if v.ndim() == 1 { 1 } else { v.shape[1] };
     if v.data().is_empty() {
-        return Err(PyValueError::new_err(format!("values: is empty (shape {:?})", v.shape)));
+        return Err(PyValueError::new_err(format!(
+            "values: is empty (shape {:?})",
+            v.shape
+        )));
     }
     let data = v.data();
     let out = match bin_width {
@@ -145,7 +171,9 @@ fn signature<'py>(
     let pos: Bound<'py, PyAny> = if v.ndim() == 1 {
         PyArray1::from_vec(py, out.positions).into_any()
     } else {
-        PyArray1::from_vec(py, out.positions).reshape([k, dim])?.into_any()
+        PyArray1::from_vec(py, out.positions)
+            .reshape([k, dim])?
+            .into_any()
     };
     Ok((pos, PyArray1::from_vec(py, out.weights)))
 }
@@ -186,7 +214,10 @@ fn emd<'py>(
             let c = to_f64(c, "cost")?;
             need_ndim(&c, "cost", &[2])?;
             if c.shape != [m, n] {
-                return Err(PyValueError::new_err(format!("cost: shape {:?} does not match (len(w_a), len(w_b)) = ({m}, {n})", c.shape)));
+                return Err(PyValueError::new_err(format!(
+                    "cost: shape {:?} does not match (len(w_a), len(w_b)) = ({m}, {n})",
+                    c.shape
+                )));
             }
             Some(c)
         }
@@ -198,7 +229,9 @@ fn emd<'py>(
         let da = pos_dim(&pa, "pos_a", m, "w_a")?;
         let db = pos_dim(&pb, "pos_b", n, "w_b")?;
         if da != db {
-            return Err(PyValueError::new_err(format!("pos_b: dimension {db} differs from pos_a's {da}")));
+            return Err(PyValueError::new_err(format!(
+                "pos_b: dimension {db} differs from pos_a's {da}"
+            )));
         }
         Some((pa, pb, da))
     } else {
@@ -213,7 +246,17 @@ fn emd<'py>(
             }
             (None, Some((pa, pb, da))) => {
                 let (pad, pbd, da) = (pa.data(), pb.data(), *da);
-                run(py, || solver.emd(wad, wbd, Ground::Points { a: pad, b: pbd, dim: da }))?
+                run(py, || {
+                    solver.emd(
+                        wad,
+                        wbd,
+                        Ground::Points {
+                            a: pad,
+                            b: pbd,
+                            dim: da,
+                        },
+                    )
+                })?
             }
             (None, None) => unreachable!("either a cost matrix or positions were converted"),
         };
@@ -244,29 +287,58 @@ fn emd<'py>(
 /// need not be sorted. Masses must agree to a relative 1e-9, else ValueError (use ``emd`` for
 /// partial matching). Equals ``emd`` on the same input.
 #[pyfunction]
-fn emd_1d<'py>(py: Python<'py>, pos_a: &Bound<'py, PyAny>, w_a: &Bound<'py, PyAny>, pos_b: &Bound<'py, PyAny>, w_b: &Bound<'py, PyAny>) -> PyResult<f64> {
-    let (pa, wa, pb, wb) = (to_f64(pos_a, "pos_a")?, to_f64(w_a, "w_a")?, to_f64(pos_b, "pos_b")?, to_f64(w_b, "w_b")?);
+fn emd_1d<'py>(
+    py: Python<'py>,
+    pos_a: &Bound<'py, PyAny>,
+    w_a: &Bound<'py, PyAny>,
+    pos_b: &Bound<'py, PyAny>,
+    w_b: &Bound<'py, PyAny>,
+) -> PyResult<f64> {
+    let (pa, wa, pb, wb) = (
+        to_f64(pos_a, "pos_a")?,
+        to_f64(w_a, "w_a")?,
+        to_f64(pos_b, "pos_b")?,
+        to_f64(w_b, "w_b")?,
+    );
     for (a, name) in [(&pa, "pos_a"), (&wa, "w_a"), (&pb, "pos_b"), (&wb, "w_b")] {
         need_ndim(a, name, &[1])?;
     }
     if pa.shape != wa.shape {
-        return Err(PyValueError::new_err(format!("pos_a: shape {:?} does not match w_a's {:?}", pa.shape, wa.shape)));
+        return Err(PyValueError::new_err(format!(
+            "pos_a: shape {:?} does not match w_a's {:?}",
+            pa.shape, wa.shape
+        )));
     }
     if pb.shape != wb.shape {
-        return Err(PyValueError::new_err(format!("pos_b: shape {:?} does not match w_b's {:?}", pb.shape, wb.shape)));
+        return Err(PyValueError::new_err(format!(
+            "pos_b: shape {:?} does not match w_b's {:?}",
+            pb.shape, wb.shape
+        )));
     }
     let (a, b, c, d) = (pa.data(), wa.data(), pb.data(), wb.data());
     run(py, || Exact1d::new().emd(a, b, c, d))
 }
 
 /// Shapes of a batch: (N, m) weights with (N, m) or (N, m, d) positions. Returns (N, m, d).
-fn batch_dims(pos: &Arr<'_>, w: &Arr<'_>, pname: &str, wname: &str) -> PyResult<(usize, usize, usize)> {
+fn batch_dims(
+    pos: &Arr<'_>,
+    w: &Arr<'_>,
+    pname: &str,
+    wname: &str,
+) -> PyResult<(usize, usize, usize)> {
     need_ndim(w, wname, &[2])?;
     need_ndim(pos, pname, &[2, 3])?;
     if pos.shape[..2] != w.shape[..] {
-        return Err(PyValueError::new_err(format!("{pname}: shape {:?} does not match {wname}'s {:?}", pos.shape, w.shape)));
+        return Err(PyValueError::new_err(format!(
+            "{pname}: shape {:?} does not match {wname}'s {:?}",
+            pos.shape, w.shape
+        )));
     }
-    Ok((w.shape[0], w.shape[1], if pos.ndim() == 2 { 1 } else { pos.shape[2] }))
+    Ok((
+        w.shape[0],
+        w.shape[1],
+        if pos.ndim() == 2 { 1 } else { pos.shape[2] },
+    ))
 }
 
 /// The four arrays of a batch call, converted and checked against each other: the same number
@@ -278,18 +350,27 @@ fn batch_args<'py>(
     pos_b: &Bound<'py, PyAny>,
     w_b: &Bound<'py, PyAny>,
 ) -> PyResult<([Arr<'py>; 4], (usize, usize, usize, usize, usize))> {
-    let (pa, wa, pb, wb) = (to_f64(pos_a, "pos_a")?, to_f64(w_a, "w_a")?, to_f64(pos_b, "pos_b")?, to_f64(w_b, "w_b")?);
+    let (pa, wa, pb, wb) = (
+        to_f64(pos_a, "pos_a")?,
+        to_f64(w_a, "w_a")?,
+        to_f64(pos_b, "pos_b")?,
+        to_f64(w_b, "w_b")?,
+    );
     let (na, m, da) = batch_dims(&pa, &wa, "pos_a", "w_a")?;
     let (nb, n, db) = batch_dims(&pb, &wb, "pos_b", "w_b")?;
     if na != nb {
-        return Err(PyValueError::new_err(format!("w_b: {nb} pairs but w_a has {na}")));
+        return Err(PyValueError::new_err(format!(
+            "w_b: {nb} pairs but w_a has {na}"
+        )));
     }
     Ok(([pa, wa, pb, wb], (na, m, n, da, db)))
 }
 
 fn pair_error(k: usize) -> impl Fn(emd_core::CoreError) -> emd_core::CoreError {
     move |e| match e {
-        emd_core::CoreError::InvalidArgument { arg, msg } => emd_core::CoreError::invalid(arg, format!("pair {k}: {msg}")),
+        emd_core::CoreError::InvalidArgument { arg, msg } => {
+            emd_core::CoreError::invalid(arg, format!("pair {k}: {msg}"))
+        }
         other => other,
     }
 }
@@ -303,18 +384,34 @@ fn pair_error(k: usize) -> impl Fn(emd_core::CoreError) -> emd_core::CoreError {
 /// unused slots. Same semantics as ``emd`` per pair (always the simplex, also for 1-D equal masses;
 /// see ``emd_1d_batch`` for the closed form). Returns (N,) float64.
 #[pyfunction]
-fn emd_batch<'py>(py: Python<'py>, pos_a: &Bound<'py, PyAny>, w_a: &Bound<'py, PyAny>, pos_b: &Bound<'py, PyAny>, w_b: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+fn emd_batch<'py>(
+    py: Python<'py>,
+    pos_a: &Bound<'py, PyAny>,
+    w_a: &Bound<'py, PyAny>,
+    pos_b: &Bound<'py, PyAny>,
+    w_b: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let ([pa, wa, pb, wb], (na, m, n, da, db)) = batch_args(pos_a, w_a, pos_b, w_b)?;
     if da != db {
-        return Err(PyValueError::new_err(format!("pos_b: dimension {db} differs from pos_a's {da}")));
+        return Err(PyValueError::new_err(format!(
+            "pos_b: dimension {db} differs from pos_a's {da}"
+        )));
     }
     let (pad, wad, pbd, wbd) = (pa.data(), wa.data(), pb.data(), wb.data());
     let out = run(py, || {
         let mut s = Solver::new();
         (0..na)
             .map(|k| {
-                s.emd(&wad[k * m..(k + 1) * m], &wbd[k * n..(k + 1) * n], Ground::Points { a: &pad[k * m * da..(k + 1) * m * da], b: &pbd[k * n * db..(k + 1) * n * db], dim: da })
-                    .map_err(pair_error(k))
+                s.emd(
+                    &wad[k * m..(k + 1) * m],
+                    &wbd[k * n..(k + 1) * n],
+                    Ground::Points {
+                        a: &pad[k * m * da..(k + 1) * m * da],
+                        b: &pbd[k * n * db..(k + 1) * n * db],
+                        dim: da,
+                    },
+                )
+                .map_err(pair_error(k))
             })
             .collect::<emd_core::Result<Vec<f64>>>()
     })?;
@@ -327,16 +424,32 @@ fn emd_batch<'py>(py: Python<'py>, pos_a: &Bound<'py, PyAny>, w_a: &Bound<'py, P
 /// Exact 1-D EMD (closed form, see ``emd_1d``) of N equal-mass pairs in one call.
 /// pos_a, w_a (N, m); pos_b, w_b (N, n); zero weights pad. Returns (N,) float64.
 #[pyfunction]
-fn emd_1d_batch<'py>(py: Python<'py>, pos_a: &Bound<'py, PyAny>, w_a: &Bound<'py, PyAny>, pos_b: &Bound<'py, PyAny>, w_b: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+fn emd_1d_batch<'py>(
+    py: Python<'py>,
+    pos_a: &Bound<'py, PyAny>,
+    w_a: &Bound<'py, PyAny>,
+    pos_b: &Bound<'py, PyAny>,
+    w_b: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let ([pa, wa, pb, wb], (na, m, n, da, db)) = batch_args(pos_a, w_a, pos_b, w_b)?;
     if da != 1 || db != 1 {
-        return Err(PyValueError::new_err("pos_a/pos_b: emd_1d_batch needs 1-D positions of shape (N, m) and (N, n)"));
+        return Err(PyValueError::new_err(
+            "pos_a/pos_b: emd_1d_batch needs 1-D positions of shape (N, m) and (N, n)",
+        ));
     }
     let (pad, wad, pbd, wbd) = (pa.data(), wa.data(), pb.data(), wb.data());
     let out = run(py, || {
         let mut x = Exact1d::new();
         (0..na)
-            .map(|k| x.emd(&pad[k * m..(k + 1) * m], &wad[k * m..(k + 1) * m], &pbd[k * n..(k + 1) * n], &wbd[k * n..(k + 1) * n]).map_err(pair_error(k)))
+            .map(|k| {
+                x.emd(
+                    &pad[k * m..(k + 1) * m],
+                    &wad[k * m..(k + 1) * m],
+                    &pbd[k * n..(k + 1) * n],
+                    &wbd[k * n..(k + 1) * n],
+                )
+                .map_err(pair_error(k))
+            })
             .collect::<emd_core::Result<Vec<f64>>>()
     })?;
     Ok(PyArray1::from_vec(py, out))
@@ -345,7 +458,10 @@ fn emd_1d_batch<'py>(py: Python<'py>, pos_a: &Bound<'py, PyAny>, w_a: &Bound<'py
 fn hist_pair<'py>(p: &Bound<'py, PyAny>, q: &Bound<'py, PyAny>) -> PyResult<(Arr<'py>, Arr<'py>)> {
     let (a, b) = (to_f64(p, "p")?, to_f64(q, "q")?);
     if a.shape != b.shape {
-        return Err(PyValueError::new_err(format!("q: shape {:?} does not match p's {:?}", b.shape, a.shape)));
+        return Err(PyValueError::new_err(format!(
+            "q: shape {:?} does not match p's {:?}",
+            b.shape, a.shape
+        )));
     }
     Ok((a, b))
 }
@@ -357,7 +473,11 @@ fn hist_pair<'py>(p: &Bound<'py, PyAny>, q: &Bound<'py, PyAny>) -> PyResult<(Arr
 /// ``cv2.compareHist(p, q, cv2.HISTCMP_KL_DIV)``: Σ p·ln(p/q), bins with p ≈ 0 (≤ DBL_EPSILON)
 /// skipped, q ≈ 0 replaced by 1e-10. Computed in float64. Bins must be finite and >= 0.
 #[pyfunction]
-fn kl_divergence<'py>(py: Python<'py>, p: &Bound<'py, PyAny>, q: &Bound<'py, PyAny>) -> PyResult<f64> {
+fn kl_divergence<'py>(
+    py: Python<'py>,
+    p: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+) -> PyResult<f64> {
     let (a, b) = hist_pair(p, q)?;
     let (x, y) = (a.data(), b.data());
     run(py, || divergence::kl_divergence(x, y))
@@ -370,7 +490,11 @@ fn kl_divergence<'py>(py: Python<'py>, p: &Bound<'py, PyAny>, q: &Bound<'py, PyA
 /// ``cv2.compareHist(p, q, cv2.HISTCMP_BHATTACHARYYA)``: sqrt(max(1 − Σ√(pq)/√(ΣpΣq), 0)),
 /// in float64. Bins must be finite and >= 0.
 #[pyfunction]
-fn bhattacharyya<'py>(py: Python<'py>, p: &Bound<'py, PyAny>, q: &Bound<'py, PyAny>) -> PyResult<f64> {
+fn bhattacharyya<'py>(
+    py: Python<'py>,
+    p: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+) -> PyResult<f64> {
     let (a, b) = hist_pair(p, q)?;
     let (x, y) = (a.data(), b.data());
     run(py, || divergence::bhattacharyya(x, y))
@@ -387,12 +511,21 @@ fn candidates<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Vec<Arr<'py>
     }
     let a = to_f64(obj, name)?;
     if a.ndim() < 2 {
-        return Err(PyValueError::new_err(format!("{name}: expected a list of arrays or an array of ndim >= 2, got shape {:?}", a.shape)));
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected a list of arrays or an array of ndim >= 2, got shape {:?}",
+            a.shape
+        )));
     }
     let (nc, rest) = (a.shape[0], a.shape[1..].to_vec());
     let sz: usize = rest.iter().product();
     let d = a.data();
-    Ok((0..nc).map(|k| Arr { ro: None, owned: d[k * sz..(k + 1) * sz].to_vec(), shape: rest.clone() }).collect())
+    Ok((0..nc)
+        .map(|k| Arr {
+            ro: None,
+            owned: d[k * sz..(k + 1) * sz].to_vec(),
+            shape: rest.clone(),
+        })
+        .collect())
 }
 
 /// nearest(query_pos, query_w, cand_pos, cand_w, threshold, *, measure="emd")
@@ -430,7 +563,11 @@ fn nearest<'py>(
         let qp = to_f64(query_pos, "query_pos")?;
         let cp = candidates(cand_pos, "cand_pos")?;
         if cp.len() != cw.len() {
-            return Err(PyValueError::new_err(format!("cand_pos: {} candidates but cand_w has {}", cp.len(), cw.len())));
+            return Err(PyValueError::new_err(format!(
+                "cand_pos: {} candidates but cand_w has {}",
+                cp.len(),
+                cw.len()
+            )));
         }
         (Some(qp), cp)
     } else {
@@ -443,17 +580,32 @@ fn nearest<'py>(
     let mut dims = Vec::with_capacity(cw.len());
     for (k, w) in cw.iter().enumerate() {
         dims.push(match cp.get(k) {
-            Some(p) => pos_dim(p, &format!("cand_pos[{k}]"), w.shape[0], &format!("cand_w[{k}]"))?,
+            Some(p) => pos_dim(
+                p,
+                &format!("cand_pos[{k}]"),
+                w.shape[0],
+                &format!("cand_w[{k}]"),
+            )?,
             None => 1,
         });
     }
-    let query = SigRef { positions: qp.as_ref().map_or(&[][..], |p| p.data()), weights: qw.data(), dim: qdim };
+    let query = SigRef {
+        positions: qp.as_ref().map_or(&[][..], |p| p.data()),
+        weights: qw.data(),
+        dim: qdim,
+    };
     let cands: Vec<SigRef<'_>> = cw
         .iter()
         .enumerate()
-        .map(|(k, w)| SigRef { positions: cp.get(k).map_or(&[][..], |p| p.data()), weights: w.data(), dim: dims[k] })
+        .map(|(k, w)| SigRef {
+            positions: cp.get(k).map_or(&[][..], |p| p.data()),
+            weights: w.data(),
+            dim: dims[k],
+        })
         .collect();
-    let r = run(py, || Classifier::new().nearest(query, &cands, threshold, measure))?;
+    let r = run(py, || {
+        Classifier::new().nearest(query, &cands, threshold, measure)
+    })?;
     Ok((r.index, PyArray1::from_vec(py, r.distances)))
 }
 

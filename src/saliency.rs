@@ -28,7 +28,11 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// not fit.
 fn int_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<i128> {
     let type_error = || {
-        let ty = obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into());
+        let ty = obj
+            .get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_else(|_| "?".into());
         PyTypeError::new_err(format!("{name}: expected an int, got {ty}"))
     };
     if obj.is_instance_of::<PyBool>() {
@@ -36,9 +40,9 @@ fn int_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<i128> {
     }
     match obj.extract::<i128>() {
         Ok(v) => Ok(v),
-        Err(e) if e.is_instance_of::<PyOverflowError>(obj.py()) => {
-            Err(PyValueError::new_err(format!("{name}: integer out of range")))
-        }
+        Err(e) if e.is_instance_of::<PyOverflowError>(obj.py()) => Err(PyValueError::new_err(
+            format!("{name}: integer out of range"),
+        )),
         Err(_) => Err(type_error()),
     }
 }
@@ -47,7 +51,9 @@ fn int_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<i128> {
 fn count_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<usize> {
     let v = int_arg(obj, name)?;
     if v < 1 {
-        return Err(PyValueError::new_err(format!("{name}: must be at least 1, got {v}")));
+        return Err(PyValueError::new_err(format!(
+            "{name}: must be at least 1, got {v}"
+        )));
     }
     usize::try_from(v).map_err(|_| PyValueError::new_err(format!("{name}: {v} is too large")))
 }
@@ -60,13 +66,22 @@ fn ndarray_arg<'py>(
     hint: &str,
 ) -> PyResult<Bound<'py, PyUntypedArray>> {
     let arr = obj.cast::<PyUntypedArray>().map_err(|_| {
-        let ty = obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into());
+        let ty = obj
+            .get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_else(|_| "?".into());
         PyTypeError::new_err(format!("{name}: expected a numpy.ndarray, got {ty}"))
     })?;
     let got = arr.dtype();
     if !got.is_equiv_to(&dtype) {
-        let got = got.str().map(|s| s.to_string()).unwrap_or_else(|_| "?".into());
-        return Err(PyTypeError::new_err(format!("{name}: dtype must be {hint}, got {got}")));
+        let got = got
+            .str()
+            .map(|s| s.to_string())
+            .unwrap_or_else(|_| "?".into());
+        return Err(PyTypeError::new_err(format!(
+            "{name}: dtype must be {hint}, got {got}"
+        )));
     }
     Ok(arr.clone())
 }
@@ -127,7 +142,9 @@ fn saliency_vsf<'py>(
             "image: is empty (shape {shape:?}); it needs at least one pixel"
         )));
     }
-    let typed = arr.cast::<PyArrayDyn<u8>>().map_err(|e| PyTypeError::new_err(format!("image: {e}")))?;
+    let typed = arr
+        .cast::<PyArrayDyn<u8>>()
+        .map_err(|e| PyTypeError::new_err(format!("image: {e}")))?;
     let ro = typed
         .try_readonly()
         .map_err(|e| PyValueError::new_err(format!("image: cannot be read ({e})")))?;
@@ -139,7 +156,11 @@ fn saliency_vsf<'py>(
         1 => w == 1 || strides[1] == 1,
         _ => (w == 1 || strides[1] == 3) && strides[2] == 1,
     };
-    let row_stride = if h == 1 { Some(row_len) } else { usize::try_from(strides[0]).ok() };
+    let row_stride = if h == 1 {
+        Some(row_len)
+    } else {
+        usize::try_from(strides[0]).ok()
+    };
     let in_place = match row_stride {
         Some(rs) if packed && rs >= row_len => Some(rs),
         _ => None,
@@ -153,7 +174,10 @@ fn saliency_vsf<'py>(
             // view's pointer) to the last one span exactly `len` bytes. `ro` (a shared borrow
             // registered with numpy's borrow checker) keeps Rust code from writing to it while
             // the slice lives.
-            (unsafe { std::slice::from_raw_parts(view.as_ptr(), len) }, rs)
+            (
+                unsafe { std::slice::from_raw_parts(view.as_ptr(), len) },
+                rs,
+            )
         }
         None => {
             copied = view.iter().copied().collect();
@@ -171,8 +195,12 @@ fn saliency_vsf<'py>(
         // SAFETY: the array was created above and no other reference to its data exists.
         let buf: &mut [f32] = unsafe { out.as_slice_mut() }
             .map_err(|e| PyRuntimeError::new_err(format!("internal error in saliency_vsf: {e}")))?;
-        let opts = VsfOptions { threads, ..VsfOptions::default() };
-        py.detach(|| no_panic("saliency_vsf", || saliency_vsf_into(&img, opts, buf)))?.map_err(to_py)?;
+        let opts = VsfOptions {
+            threads,
+            ..VsfOptions::default()
+        };
+        py.detach(|| no_panic("saliency_vsf", || saliency_vsf_into(&img, opts, buf)))?
+            .map_err(to_py)?;
     }
     Ok(out)
 }
@@ -224,20 +252,28 @@ fn sample_hypothetic_gaze<'py>(
     }
     let (h, w) = (shape[0], shape[1]);
     if h == 0 || w == 0 {
-        return Err(PyValueError::new_err(format!("saliency: is empty (shape {shape:?})")));
+        return Err(PyValueError::new_err(format!(
+            "saliency: is empty (shape {shape:?})"
+        )));
     }
     let l = count_arg(l, "l")?;
     let k = count_arg(k, "k")?;
     let seed_v = int_arg(seed, "seed")?;
     let seed = u64::try_from(seed_v)
         .map_err(|_| PyValueError::new_err(format!("seed: must be in [0, 2**64), got {seed_v}")))?;
-    let typed = arr.cast::<PyArrayDyn<f32>>().map_err(|e| PyTypeError::new_err(format!("saliency: {e}")))?;
+    let typed = arr
+        .cast::<PyArrayDyn<f32>>()
+        .map_err(|e| PyTypeError::new_err(format!("saliency: {e}")))?;
     let ro = typed
         .try_readonly()
         .map_err(|e| PyValueError::new_err(format!("saliency: cannot be read ({e})")))?;
     let copied: Vec<f32>;
     // `as_slice` also accepts Fortran order, whose flat order is not the raster order.
-    let in_place = if typed.is_c_contiguous() { ro.as_slice().ok() } else { None };
+    let in_place = if typed.is_c_contiguous() {
+        ro.as_slice().ok()
+    } else {
+        None
+    };
     let values: &[f32] = match in_place {
         Some(s) => s,
         None => {

@@ -39,7 +39,18 @@ fn bench(c: &mut Criterion) {
         let (pb, wb) = sig_1d(&mut rng, n);
         let mut s = Solver::new();
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |bch, _| {
-            bch.iter(|| s.emd(black_box(&wa), black_box(&wb), Ground::Points { a: &pa, b: &pb, dim: 1 }).unwrap())
+            bch.iter(|| {
+                s.emd(
+                    black_box(&wa),
+                    black_box(&wb),
+                    Ground::Points {
+                        a: &pa,
+                        b: &pb,
+                        dim: 1,
+                    },
+                )
+                .unwrap()
+            })
         });
     }
     g.finish();
@@ -49,7 +60,15 @@ fn bench(c: &mut Criterion) {
         let (pb, wb) = sig_1d(&mut rng, n);
         let mut x = Exact1d::new();
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |bch, _| {
-            bch.iter(|| x.emd(black_box(&pa), black_box(&wa), black_box(&pb), black_box(&wb)).unwrap())
+            bch.iter(|| {
+                x.emd(
+                    black_box(&pa),
+                    black_box(&wa),
+                    black_box(&pb),
+                    black_box(&wb),
+                )
+                .unwrap()
+            })
         });
     }
     g.finish();
@@ -59,7 +78,18 @@ fn bench(c: &mut Criterion) {
         let (pb, wb) = sig_2d(&mut rng, n);
         let mut s = Solver::new();
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |bch, _| {
-            bch.iter(|| s.emd(black_box(&wa), black_box(&wb), Ground::Points { a: &pa, b: &pb, dim: 2 }).unwrap())
+            bch.iter(|| {
+                s.emd(
+                    black_box(&wa),
+                    black_box(&wb),
+                    Ground::Points {
+                        a: &pa,
+                        b: &pb,
+                        dim: 2,
+                    },
+                )
+                .unwrap()
+            })
         });
     }
     g.finish();

@@ -43,15 +43,26 @@ fn bench_saliency(c: &mut Criterion) {
         let view = ImageView::bgr(&img, h, w).expect("valid image");
         group.throughput(Throughput::Elements((h * w) as u64));
         for &isa in &isas {
-            let opts = VsfOptions { threads: 1, isa: Some(isa), ..VsfOptions::default() };
-            group.bench_with_input(BenchmarkId::new(format!("{isa:?}/1thread"), format!("{w}x{h}")), &view, |b, v| {
-                b.iter(|| saliency_vsf_with(black_box(v), opts).expect("saliency"))
-            });
+            let opts = VsfOptions {
+                threads: 1,
+                isa: Some(isa),
+                ..VsfOptions::default()
+            };
+            group.bench_with_input(
+                BenchmarkId::new(format!("{isa:?}/1thread"), format!("{w}x{h}")),
+                &view,
+                |b, v| b.iter(|| saliency_vsf_with(black_box(v), opts).expect("saliency")),
+            );
         }
-        let opts = VsfOptions { threads: 2, ..VsfOptions::default() };
-        group.bench_with_input(BenchmarkId::new("best/2threads", format!("{w}x{h}")), &view, |b, v| {
-            b.iter(|| saliency_vsf_with(black_box(v), opts).expect("saliency"))
-        });
+        let opts = VsfOptions {
+            threads: 2,
+            ..VsfOptions::default()
+        };
+        group.bench_with_input(
+            BenchmarkId::new("best/2threads", format!("{w}x{h}")),
+            &view,
+            |b, v| b.iter(|| saliency_vsf_with(black_box(v), opts).expect("saliency")),
+        );
     }
     group.finish();
 }
@@ -59,7 +70,12 @@ fn bench_saliency(c: &mut Criterion) {
 fn bench_sampling(c: &mut Criterion) {
     let mut group = c.benchmark_group("sample_hypothetic_gaze");
     // 160×120 at three (l, k), and 200×200 at the pipeline's defaults (l = 2000, k = 40).
-    for &(h, w, l, k) in &[(120, 160, 200usize, 50usize), (120, 160, 2000, 200), (120, 160, 120 * 160, 500), (200, 200, 2000, 40)] {
+    for &(h, w, l, k) in &[
+        (120, 160, 200usize, 50usize),
+        (120, 160, 2000, 200),
+        (120, 160, 120 * 160, 500),
+        (200, 200, 2000, 40),
+    ] {
         let img = test_image(h, w);
         let view = ImageView::bgr(&img, h, w).expect("valid image");
         let map = saliency_vsf_with(&view, VsfOptions::default()).expect("saliency");

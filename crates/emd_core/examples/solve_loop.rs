@@ -22,11 +22,18 @@ fn main() {
     let reps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(200);
     let dim = if kind == "1d" { 1 } else { 2 };
     let mut rng = Rng(0x9E3779B97F4A7C15);
-    let npairs: usize = std::env::var("PAIRS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let npairs: usize = std::env::var("PAIRS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
     let pairs: Vec<_> = (0..npairs)
         .map(|_| {
             let mut sig = || {
-                let p: Vec<f64> = if dim == 1 { (0..n).map(|i| i as f64 + 0.5).collect() } else { (0..2 * n).map(|_| rng.next() * 100.0).collect() };
+                let p: Vec<f64> = if dim == 1 {
+                    (0..n).map(|i| i as f64 + 0.5).collect()
+                } else {
+                    (0..2 * n).map(|_| rng.next() * 100.0).collect()
+                };
                 let w: Vec<f64> = (0..n).map(|_| rng.next() + 0.05).collect();
                 let s: f64 = w.iter().sum();
                 (p, w.into_iter().map(|x| x / s).collect::<Vec<f64>>())

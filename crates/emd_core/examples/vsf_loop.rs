@@ -10,7 +10,10 @@ fn main() {
     let (h, w): (usize, usize) = std::env::var("SIZE")
         .ok()
         .map(|s| {
-            let v: Vec<usize> = s.split('x').map(|p| p.parse().expect("SIZE is WxH")).collect();
+            let v: Vec<usize> = s
+                .split('x')
+                .map(|p| p.parse().expect("SIZE is WxH"))
+                .collect();
             (v[1], v[0])
         })
         .unwrap_or((480, 640));
@@ -31,10 +34,21 @@ fn main() {
         Some("portable") => Isa::Portable,
         _ => Isa::Avx512,
     };
-    let n: usize = args.next().map(|v| v.parse().expect("repeats")).unwrap_or(1000).max(1);
-    let evict_mb: usize = args.next().map(|v| v.parse().expect("evict_mb")).unwrap_or(0);
+    let n: usize = args
+        .next()
+        .map(|v| v.parse().expect("repeats"))
+        .unwrap_or(1000)
+        .max(1);
+    let evict_mb: usize = args
+        .next()
+        .map(|v| v.parse().expect("evict_mb"))
+        .unwrap_or(0);
     let alloc = std::env::var("ALLOC").is_ok();
-    let opts = VsfOptions { threads: 1, isa: Some(isa), ..VsfOptions::default() };
+    let opts = VsfOptions {
+        threads: 1,
+        isa: Some(isa),
+        ..VsfOptions::default()
+    };
     let mut out = vec![0.0f32; h * w];
     let mut junk = vec![1u8; evict_mb << 20];
     let mut times = Vec::with_capacity(n);

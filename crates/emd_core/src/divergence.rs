@@ -17,14 +17,27 @@ fn check_pair(p: &[f64], q: &[f64]) -> Result<()> {
             return Err(CoreError::invalid(name, "is empty"));
         }
         if let Some(k) = h.iter().position(|v| !v.is_finite()) {
-            return Err(CoreError::invalid(name, format!("contains a non-finite value ({}) at index {k}", h[k])));
+            return Err(CoreError::invalid(
+                name,
+                format!("contains a non-finite value ({}) at index {k}", h[k]),
+            ));
         }
         if let Some(k) = h.iter().position(|&v| v < 0.0) {
-            return Err(CoreError::invalid(name, format!("contains a negative bin ({}) at index {k}", h[k])));
+            return Err(CoreError::invalid(
+                name,
+                format!("contains a negative bin ({}) at index {k}", h[k]),
+            ));
         }
     }
     if p.len() != q.len() {
-        return Err(CoreError::invalid("q", format!("has {} bins but p has {}; histograms must be aligned", q.len(), p.len())));
+        return Err(CoreError::invalid(
+            "q",
+            format!(
+                "has {} bins but p has {}; histograms must be aligned",
+                q.len(),
+                p.len()
+            ),
+        ));
     }
     Ok(())
 }
@@ -53,7 +66,11 @@ pub fn bhattacharyya(p: &[f64], q: &[f64]) -> Result<f64> {
         s2 += b;
     }
     let s = s1 * s2;
-    let scale = if s.abs() > f32::EPSILON as f64 { 1.0 / s.sqrt() } else { 1.0 };
+    let scale = if s.abs() > f32::EPSILON as f64 {
+        1.0 / s.sqrt()
+    } else {
+        1.0
+    };
     Ok((1.0 - r * scale).max(0.0).sqrt())
 }
 
@@ -73,7 +90,10 @@ mod tests {
 
     #[test]
     fn bhattacharyya_values() {
-        assert!(bhattacharyya(&[1.0, 3.0], &[2.0, 6.0]).unwrap() < 1e-7, "scale invariant, identical shapes");
+        assert!(
+            bhattacharyya(&[1.0, 3.0], &[2.0, 6.0]).unwrap() < 1e-7,
+            "scale invariant, identical shapes"
+        );
         assert!((bhattacharyya(&[1.0, 0.0], &[0.0, 1.0]).unwrap() - 1.0).abs() < 1e-15);
         // Both empty: the normaliser falls back to 1 and the value is sqrt(1 - 0) = 1.
         assert_eq!(bhattacharyya(&[0.0, 0.0], &[0.0, 0.0]).unwrap(), 1.0);
@@ -82,8 +102,17 @@ mod tests {
     #[test]
     fn errors() {
         assert!(kl_divergence(&[], &[]).is_err());
-        assert!(kl_divergence(&[1.0], &[1.0, 2.0]).unwrap_err().to_string().contains("aligned"));
-        assert!(bhattacharyya(&[f64::NAN], &[1.0]).unwrap_err().to_string().starts_with("p"));
-        assert!(bhattacharyya(&[1.0], &[-1.0]).unwrap_err().to_string().starts_with("q"));
+        assert!(kl_divergence(&[1.0], &[1.0, 2.0])
+            .unwrap_err()
+            .to_string()
+            .contains("aligned"));
+        assert!(bhattacharyya(&[f64::NAN], &[1.0])
+            .unwrap_err()
+            .to_string()
+            .starts_with("p"));
+        assert!(bhattacharyya(&[1.0], &[-1.0])
+            .unwrap_err()
+            .to_string()
+            .starts_with("q"));
     }
 }

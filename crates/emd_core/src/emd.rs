@@ -55,7 +55,11 @@ pub const MAX_CELLS: usize = 1 << 24;
 #[derive(Debug, Clone, Copy)]
 pub enum Ground<'a> {
     /// Positions, `dim` coordinates per entry (row-major); Euclidean ground distance.
-    Points { a: &'a [f64], b: &'a [f64], dim: usize },
+    Points {
+        a: &'a [f64],
+        b: &'a [f64],
+        dim: usize,
+    },
     /// A caller-given cost matrix, row-major `m × n` (m = len of weights a, n = len of weights b).
     Cost(&'a [f64]),
 }
@@ -68,15 +72,24 @@ pub fn check_weights(arg: &'static str, w: &[f64]) -> Result<f64> {
     let mut s = 0.0;
     for (k, &x) in w.iter().enumerate() {
         if !x.is_finite() {
-            return Err(CoreError::invalid(arg, format!("contains a non-finite weight ({x}) at index {k}")));
+            return Err(CoreError::invalid(
+                arg,
+                format!("contains a non-finite weight ({x}) at index {k}"),
+            ));
         }
         if x < 0.0 {
-            return Err(CoreError::invalid(arg, format!("contains a negative weight ({x}) at index {k}")));
+            return Err(CoreError::invalid(
+                arg,
+                format!("contains a negative weight ({x}) at index {k}"),
+            ));
         }
         s += x;
     }
     if s <= 0.0 {
-        return Err(CoreError::invalid(arg, "all weights are zero (empty signature)"));
+        return Err(CoreError::invalid(
+            arg,
+            "all weights are zero (empty signature)",
+        ));
     }
     if !s.is_finite() {
         return Err(CoreError::invalid(arg, "the sum of the weights overflows"));
@@ -90,10 +103,20 @@ pub fn check_positions(arg: &'static str, p: &[f64], n: usize, dim: usize) -> Re
         return Err(CoreError::invalid(arg, "point dimension must be >= 1"));
     }
     if p.len() != n * dim {
-        return Err(CoreError::invalid(arg, format!("has {} values, expected {} (= {n} weights × dimension {dim})", p.len(), n * dim)));
+        return Err(CoreError::invalid(
+            arg,
+            format!(
+                "has {} values, expected {} (= {n} weights × dimension {dim})",
+                p.len(),
+                n * dim
+            ),
+        ));
     }
     if let Some(k) = p.iter().position(|v| !v.is_finite()) {
-        return Err(CoreError::invalid(arg, format!("contains a non-finite value ({}) at flat index {k}", p[k])));
+        return Err(CoreError::invalid(
+            arg,
+            format!("contains a non-finite value ({}) at flat index {k}", p[k]),
+        ));
     }
     Ok(())
 }
@@ -242,7 +265,10 @@ fn first_equal<const L: usize>(row: &[f64], sub: &[f64], target: f64, fallback: 
         }
     }
     let body = row.len() - tc.len();
-    tc.iter().zip(ts).position(|(&c, &s)| c - s == target).map_or(fallback, |t| body + t)
+    tc.iter()
+        .zip(ts)
+        .position(|(&c, &s)| c - s == target)
+        .map_or(fallback, |t| body + t)
 }
 
 /// [`first_equal`] through the AVX-512 version in the 8-lane kernels.
@@ -273,7 +299,12 @@ unsafe fn first_equal_avx512(row: &[f64], sub: &[f64], target: f64, fallback: us
         let mut bits = 0u64;
         for c in 0..8 {
             // SAFETY: k + 8c + 8 ≤ n for c < 8, within both slices.
-            let (x, y) = unsafe { (_mm512_loadu_pd(row.as_ptr().add(k + 8 * c)), _mm512_loadu_pd(sub.as_ptr().add(k + 8 * c))) };
+            let (x, y) = unsafe {
+                (
+                    _mm512_loadu_pd(row.as_ptr().add(k + 8 * c)),
+                    _mm512_loadu_pd(sub.as_ptr().add(k + 8 * c)),
+                )
+            };
             bits |= (_mm512_cmp_pd_mask::<_CMP_EQ_OQ>(_mm512_sub_pd(x, y), t) as u64) << (8 * c);
         }
         if bits != 0 {
@@ -392,7 +423,10 @@ impl Solver {
     /// A workspace using the given initial-basis rule for the general case (the sorted 1-D
     /// equal-mass case always starts from the north-west corner).
     pub fn with_initial_basis(initial_basis: InitialBasis) -> Self {
-        Self { initial_basis, ..Self::default() }
+        Self {
+            initial_basis,
+            ..Self::default()
+        }
     }
 
     /// Number of simplex pivots of the last solve (0 when the initial basis was optimal).
@@ -415,7 +449,12 @@ impl Solver {
         }
         // The dense cost matrix must fit in memory: refuse instead of aborting on allocation.
         if m0.checked_mul(n0).is_none_or(|c| c > MAX_CELLS) {
-            return Err(CoreError::invalid("w_b", format!("{m0} × {n0} signatures exceed the {MAX_CELLS}-cell limit of the dense solver")));
+            return Err(CoreError::invalid(
+                "w_b",
+                format!(
+                    "{m0} × {n0} signatures exceed the {MAX_CELLS}-cell limit of the dense solver"
+                ),
+            ));
         }
         match ground {
             Ground::Points { a, b, dim } => {
@@ -424,10 +463,21 @@ impl Solver {
             }
             Ground::Cost(c) => {
                 if c.len() != m0 * n0 {
-                    return Err(CoreError::invalid("cost", format!("has {} entries, expected {m0}×{n0} = {}", c.len(), m0 * n0)));
+                    return Err(CoreError::invalid(
+                        "cost",
+                        format!("has {} entries, expected {m0}×{n0} = {}", c.len(), m0 * n0),
+                    ));
                 }
                 if let Some(k) = c.iter().position(|v| !v.is_finite()) {
-                    return Err(CoreError::invalid("cost", format!("contains a non-finite value ({}) at ({}, {})", c[k], k / n0, k % n0)));
+                    return Err(CoreError::invalid(
+                        "cost",
+                        format!(
+                            "contains a non-finite value ({}) at ({}, {})",
+                            c[k],
+                            k / n0,
+                            k % n0
+                        ),
+                    ));
                 }
             }
         }
@@ -533,7 +583,9 @@ impl Solver {
             match self.initial_basis {
                 InitialBasis::Vogel => self.init_vogel(),
                 InitialBasis::RowMinimum => self.init_row_minimum(false),
-                InitialBasis::Auto | InitialBasis::ModifiedRowMinimum => self.init_row_minimum(!self.dummy_row && !self.dummy_col),
+                InitialBasis::Auto | InitialBasis::ModifiedRowMinimum => {
+                    self.init_row_minimum(!self.dummy_row && !self.dummy_col)
+                }
             }
         }
     }
@@ -613,7 +665,14 @@ impl Solver {
 
     /// [`Self::allocate`] with the cell's cost given (the lean 1-D path has no cost matrix).
     #[inline]
-    fn allocate_at(&mut self, i: usize, j: usize, c: f64, rows_left: usize, cols_left: usize) -> bool {
+    fn allocate_at(
+        &mut self,
+        i: usize,
+        j: usize,
+        c: f64,
+        rows_left: usize,
+        cols_left: usize,
+    ) -> bool {
         let (s, d) = (self.sup[i], self.dem[j]);
         let retire_row = if cols_left == 1 {
             true
@@ -961,7 +1020,14 @@ impl Solver {
             adj[fill[c]] = k;
             fill[c] += 1;
         }
-        for v in [&mut self.parent, &mut self.pedge, &mut self.thread, &mut self.rev_thread, &mut self.last, &mut self.succ] {
+        for v in [
+            &mut self.parent,
+            &mut self.pedge,
+            &mut self.thread,
+            &mut self.rev_thread,
+            &mut self.last,
+            &mut self.succ,
+        ] {
             v.clear();
             v.resize(nodes, NONE);
         }
@@ -969,7 +1035,13 @@ impl Solver {
         self.pot.resize(nodes, 0.0);
         self.parent[0] = 0;
         // Depth-first from the root; the pop order of the stack is a preorder.
-        let (adj_start, adj, e_row, e_col, e_cost) = (&self.adj_start[..], &self.adj[..], &self.e_row[..], &self.e_col[..], &self.e_cost[..]);
+        let (adj_start, adj, e_row, e_col, e_cost) = (
+            &self.adj_start[..],
+            &self.adj[..],
+            &self.e_row[..],
+            &self.e_col[..],
+            &self.e_cost[..],
+        );
         let (parent, pedge, pot) = (&mut self.parent[..], &mut self.pedge[..], &mut self.pot[..]);
         let order = &mut self.path_a;
         order.clear();
@@ -1067,7 +1139,10 @@ impl Solver {
             }
         }
         let scale = self.e_cost.iter().fold(1.0f64, |s, &c| s.max(c.abs()));
-        (0..self.e_row.len()).all(|k| (self.pot[self.e_row[k]] + self.pot[m + self.e_col[k]] - self.e_cost[k]).abs() <= 1e-9 * scale)
+        (0..self.e_row.len()).all(|k| {
+            (self.pot[self.e_row[k]] + self.pot[m + self.e_col[k]] - self.e_cost[k]).abs()
+                <= 1e-9 * scale
+        })
     }
 
     /// Pivot cell (i, j) into the basis. Returns the step size θ.
@@ -1156,7 +1231,10 @@ impl Solver {
             }
         }
         // A real check (once per pivot): every later index derives from the leaving node.
-        assert!(u_out != NONE, "no blocking cell on the cycle (non-finite flow?)");
+        assert!(
+            u_out != NONE,
+            "no blocking cell on the cycle (non-finite flow?)"
+        );
         let leave = at(&self.pedge, u_out);
         let c_in = at(&self.cost, i * n + j);
         *at_mut(&mut self.e_row, leave) = i;
@@ -1174,13 +1252,23 @@ impl Solver {
         // Potentials are fixed only up to that shift, so shift whichever side is smaller: S
         // (its preorder segment q..last[q]) or the rest of the tree by −δ (the remaining arc of
         // the cyclic thread); reduced costs are the same either way.
-        let (thread, rev_thread, pot, sign_bit) = (&self.thread[..], &self.rev_thread[..], &mut self.pot[..], &self.sign_bit[..]);
+        let (thread, rev_thread, pot, sign_bit) = (
+            &self.thread[..],
+            &self.rev_thread[..],
+            &mut self.pot[..],
+            &self.sign_bit[..],
+        );
         let nodes = m + n;
         let s_size = at(&self.succ, q);
         let (first, last, count, d_row) = if 2 * s_size <= nodes {
             (q, at(&self.last, q), s_size, d_row)
         } else {
-            (at(thread, at(&self.last, q)), at(&self.rev_thread, q), nodes - s_size, -d_row)
+            (
+                at(thread, at(&self.last, q)),
+                at(&self.rev_thread, q),
+                nodes - s_size,
+                -d_row,
+            )
         };
         // The side is a run of `count` consecutive preorder nodes from `first` to `last`; it is
         // walked from both ends at once (thread forwards, reverse thread backwards): two
@@ -1188,7 +1276,12 @@ impl Solver {
         // from the subtree sizes, so the walk is bounded by the node count even if the thread
         // were broken (never observed; the verifying solve would report it).
         debug_assert!(count >= 1 && count <= nodes);
-        debug_assert!(thread.len() >= nodes && rev_thread.len() >= nodes && pot.len() >= nodes && sign_bit.len() >= nodes);
+        debug_assert!(
+            thread.len() >= nodes
+                && rev_thread.len() >= nodes
+                && pot.len() >= nodes
+                && sign_bit.len() >= nodes
+        );
         let (mut f, mut b) = (first, last);
         // Sign flip for column nodes by XOR with the node's sign bit from a table (a row/column
         // test here compiles to a branch that mispredicts).
@@ -1240,7 +1333,8 @@ impl Solver {
             *at_mut(&mut self.succ, a) -= size_s & (below_join as usize).wrapping_neg();
             let last_a = at(&self.last, a);
             let ends_with_s = last_a == last_old;
-            *at_mut(&mut self.last, a) = std::hint::select_unpredictable(ends_with_s, before, last_a);
+            *at_mut(&mut self.last, a) =
+                std::hint::select_unpredictable(ends_with_s, before, last_a);
             // Above the join only the chain of segments that ended with S can change.
             if (!below_join && !ends_with_s) || a == 0 {
                 break;
@@ -1282,7 +1376,10 @@ impl Solver {
             // Piece B: b_start .. xi_last, empty when prev's segment ends xi's. Linked without a
             // branch: an empty piece writes its links into the scratch slot at index `nodes`.
             let has_b = prev_last != xi_last;
-            let (from, to) = (std::hint::select_unpredictable(has_b, tail, scratch), std::hint::select_unpredictable(has_b, b_start, scratch));
+            let (from, to) = (
+                std::hint::select_unpredictable(has_b, tail, scratch),
+                std::hint::select_unpredictable(has_b, b_start, scratch),
+            );
             *at_mut(&mut self.thread, from) = b_start;
             *at_mut(&mut self.rev_thread, to) = tail;
             tail = std::hint::select_unpredictable(has_b, xi_last, tail);
@@ -1433,7 +1530,10 @@ impl Solver {
                 shipped += f;
             }
             if shipped <= 0.0 {
-                return Err(CoreError::NotOptimal { iterations: 0, msg: "no flow between real entries".into() });
+                return Err(CoreError::NotOptimal {
+                    iterations: 0,
+                    msg: "no flow between real entries".into(),
+                });
             }
             return Ok(work / shipped);
         }
@@ -1447,7 +1547,10 @@ impl Solver {
                 lanes[l] = if lanes[l] > a { lanes[l] } else { a };
             }
         }
-        let scale = rest.iter().chain(&lanes).fold(0.0f64, |s, &c| s.max(c.abs()));
+        let scale = rest
+            .iter()
+            .chain(&lanes)
+            .fold(0.0f64, |s, &c| s.max(c.abs()));
         // Reduced costs carry rounding from summing potentials along tree paths (depth ≤ m+n).
         let tol = scale * 1e-13 * (m + n).max(8) as f64;
         let mass_tol = self.total_flow * 1e-14;
@@ -1465,26 +1568,42 @@ impl Solver {
             self.staircase_potentials();
         } else {
             if !self.build_tree() {
-                return Err(CoreError::NotOptimal { iterations: 0, msg: "initial basis is not a spanning tree (internal error)".into() });
+                return Err(CoreError::NotOptimal {
+                    iterations: 0,
+                    msg: "initial basis is not a spanning tree (internal error)".into(),
+                });
             }
             tree_ready = true;
         }
         loop {
             let bland = self.bland_only || degenerate_run > degenerate_limit;
-            let enter = if bland { self.price_bland(tol) } else { self.price_block(tol) };
+            let enter = if bland {
+                self.price_bland(tol)
+            } else {
+                self.price_block(tol)
+            };
             let Some((i, j)) = enter else { break };
             if !tree_ready {
                 if !self.build_tree() {
-                    return Err(CoreError::NotOptimal { iterations: 0, msg: "initial basis is not a spanning tree (internal error)".into() });
+                    return Err(CoreError::NotOptimal {
+                        iterations: 0,
+                        msg: "initial basis is not a spanning tree (internal error)".into(),
+                    });
                 }
                 tree_ready = true;
             }
             if self.iterations >= max_iter {
-                return Err(CoreError::NotOptimal { iterations: self.iterations, msg: "iteration cap reached with negative reduced costs left".into() });
+                return Err(CoreError::NotOptimal {
+                    iterations: self.iterations,
+                    msg: "iteration cap reached with negative reduced costs left".into(),
+                });
             }
             let theta = self.pivot(i, j, bland);
             if self.verifying() && !self.tree_is_consistent() {
-                return Err(CoreError::NotOptimal { iterations: self.iterations, msg: "basis tree inconsistent after a pivot (internal error)".into() });
+                return Err(CoreError::NotOptimal {
+                    iterations: self.iterations,
+                    msg: "basis tree inconsistent after a pivot (internal error)".into(),
+                });
             }
             self.iterations += 1;
             self.bland_pivots += bland as usize;
@@ -1506,7 +1625,11 @@ impl Solver {
             }
         }
         if shipped <= 0.0 {
-            return Err(CoreError::NotOptimal { iterations: self.iterations, msg: "no flow between real entries (mass ratio beyond floating-point range?)".into() });
+            return Err(CoreError::NotOptimal {
+                iterations: self.iterations,
+                msg: "no flow between real entries (mass ratio beyond floating-point range?)"
+                    .into(),
+            });
         }
         Ok(work / shipped)
     }
@@ -1558,7 +1681,12 @@ impl Exact1d {
         }
         fn load(dst: &mut Vec<(f64, f64)>, p: &[f64], w: &[f64]) {
             dst.clear();
-            dst.extend(p.iter().zip(w).filter(|(_, &w)| w > 0.0).map(|(&p, &w)| (p, w)));
+            dst.extend(
+                p.iter()
+                    .zip(w)
+                    .filter(|(_, &w)| w > 0.0)
+                    .map(|(&p, &w)| (p, w)),
+            );
             if !dst.windows(2).all(|x| x[0].0 <= x[1].0) {
                 dst.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
             }

@@ -15,7 +15,10 @@ pub enum CoreError {
 impl CoreError {
     /// Shorthand for [`CoreError::InvalidArgument`].
     pub fn invalid(arg: &'static str, msg: impl Into<String>) -> Self {
-        CoreError::InvalidArgument { arg, msg: msg.into() }
+        CoreError::InvalidArgument {
+            arg,
+            msg: msg.into(),
+        }
     }
 }
 
@@ -24,7 +27,10 @@ impl fmt::Display for CoreError {
         match self {
             CoreError::InvalidArgument { arg, msg } => write!(f, "{arg}: {msg}"),
             CoreError::NotOptimal { iterations, msg } => {
-                write!(f, "EMD solver did not reach optimality after {iterations} iterations: {msg}")
+                write!(
+                    f,
+                    "EMD solver did not reach optimality after {iterations} iterations: {msg}"
+                )
             }
         }
     }

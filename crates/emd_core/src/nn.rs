@@ -43,7 +43,10 @@ impl Measure {
             "emd" => Ok(Measure::Emd),
             "kl" => Ok(Measure::Kl),
             "bhattacharyya" => Ok(Measure::Bhattacharyya),
-            _ => Err(CoreError::invalid("measure", format!("must be 'emd', 'kl' or 'bhattacharyya', got {s:?}"))),
+            _ => Err(CoreError::invalid(
+                "measure",
+                format!("must be 'emd', 'kl' or 'bhattacharyya', got {s:?}"),
+            )),
         }
     }
 }
@@ -72,18 +75,38 @@ impl Classifier {
     }
 
     /// Distance between `query` and `cand` under `measure`.
-    pub fn distance(&mut self, query: SigRef<'_>, cand: SigRef<'_>, measure: Measure) -> Result<f64> {
+    pub fn distance(
+        &mut self,
+        query: SigRef<'_>,
+        cand: SigRef<'_>,
+        measure: Measure,
+    ) -> Result<f64> {
         match measure {
             Measure::Emd => {
                 if query.dim != cand.dim {
-                    return Err(CoreError::invalid("cand_pos", format!("dimension {} differs from the query's {}", cand.dim, query.dim)));
+                    return Err(CoreError::invalid(
+                        "cand_pos",
+                        format!(
+                            "dimension {} differs from the query's {}",
+                            cand.dim, query.dim
+                        ),
+                    ));
                 }
                 let sa = check_weights("query_w", query.weights)?;
                 let sb = check_weights("cand_w", cand.weights)?;
                 if query.dim == 1 && (sa - sb).abs() <= EQUAL_MASS_RTOL * sa.max(sb) {
-                    self.exact.emd(query.positions, query.weights, cand.positions, cand.weights)
+                    self.exact
+                        .emd(query.positions, query.weights, cand.positions, cand.weights)
                 } else {
-                    self.solver.emd(query.weights, cand.weights, Ground::Points { a: query.positions, b: cand.positions, dim: query.dim })
+                    self.solver.emd(
+                        query.weights,
+                        cand.weights,
+                        Ground::Points {
+                            a: query.positions,
+                            b: cand.positions,
+                            dim: query.dim,
+                        },
+                    )
                 }
             }
             Measure::Kl => kl_divergence(query.weights, cand.weights),
@@ -92,17 +115,29 @@ impl Classifier {
     }
 
     /// 1-NN with null rejection; see the module documentation for the semantics.
-    pub fn nearest(&mut self, query: SigRef<'_>, candidates: &[SigRef<'_>], threshold: f64, measure: Measure) -> Result<Nearest> {
+    pub fn nearest(
+        &mut self,
+        query: SigRef<'_>,
+        candidates: &[SigRef<'_>],
+        threshold: f64,
+        measure: Measure,
+    ) -> Result<Nearest> {
         if threshold.is_nan() {
             return Err(CoreError::invalid("threshold", "is NaN"));
         }
         let mut distances = Vec::with_capacity(candidates.len());
         for (k, c) in candidates.iter().enumerate() {
             let d = self.distance(query, *c, measure).map_err(|e| match e {
-                CoreError::InvalidArgument { arg, msg } if arg.starts_with("cand") || arg == "pos_b" || arg == "w_b" || arg == "q" => {
+                CoreError::InvalidArgument { arg, msg }
+                    if arg.starts_with("cand") || arg == "pos_b" || arg == "w_b" || arg == "q" =>
+                {
                     CoreError::invalid("candidates", format!("candidate {k}: {arg}: {msg}"))
                 }
-                CoreError::InvalidArgument { arg, msg } if arg == "pos_a" || arg == "w_a" || arg == "p" => CoreError::invalid("query", format!("{arg}: {msg}")),
+                CoreError::InvalidArgument { arg, msg }
+                    if arg == "pos_a" || arg == "w_a" || arg == "p" =>
+                {
+                    CoreError::invalid("query", format!("{arg}: {msg}"))
+                }
                 other => other,
             })?;
             distances.push(d);
@@ -119,7 +154,12 @@ impl Classifier {
 }
 
 /// [`Classifier::nearest`] with a fresh workspace.
-pub fn nearest(query: SigRef<'_>, candidates: &[SigRef<'_>], threshold: f64, measure: Measure) -> Result<Nearest> {
+pub fn nearest(
+    query: SigRef<'_>,
+    candidates: &[SigRef<'_>],
+    threshold: f64,
+    measure: Measure,
+) -> Result<Nearest> {
     Classifier::new().nearest(query, candidates, threshold, measure)
 }
 
@@ -128,7 +168,11 @@ mod tests {
     use super::*;
 
     fn s<'a>(p: &'a [f64], w: &'a [f64]) -> SigRef<'a> {
-        SigRef { positions: p, weights: w, dim: 1 }
+        SigRef {
+            positions: p,
+            weights: w,
+            dim: 1,
+        }
     }
 
     #[test]
@@ -140,8 +184,15 @@ mod tests {
         let r = nearest(q, &[c0, c1], 10.0, Measure::Emd).unwrap();
         assert_eq!(r.index, Some(1));
         assert!((r.distances[0] - 4.0).abs() < 1e-12 && (r.distances[1] - 1.0).abs() < 1e-12);
-        assert_eq!(nearest(q, &[c0, c1], 1.0, Measure::Emd).unwrap().index, Some(1), "equal to the threshold is accepted");
-        assert_eq!(nearest(q, &[c0, c1], 0.999, Measure::Emd).unwrap().index, None);
+        assert_eq!(
+            nearest(q, &[c0, c1], 1.0, Measure::Emd).unwrap().index,
+            Some(1),
+            "equal to the threshold is accepted"
+        );
+        assert_eq!(
+            nearest(q, &[c0, c1], 0.999, Measure::Emd).unwrap().index,
+            None
+        );
         let r = nearest(q, &[c0, c2], 0.5, Measure::Emd).unwrap();
         assert_eq!(r.index, Some(1));
         assert!(r.distances[1].abs() < 1e-12);
@@ -154,11 +205,18 @@ mod tests {
         let c = s(&[1.0], &[1.0]);
         let c_neg = s(&[1.0], &[-1.0]);
         let c_bad = s(&[1.0, 2.0], &[1.0, 1.0]);
-        assert_eq!(nearest(q, &[c, c], 5.0, Measure::Emd).unwrap().index, Some(0));
-        let e = nearest(q, &[c, c_neg], 5.0, Measure::Emd).unwrap_err().to_string();
+        assert_eq!(
+            nearest(q, &[c, c], 5.0, Measure::Emd).unwrap().index,
+            Some(0)
+        );
+        let e = nearest(q, &[c, c_neg], 5.0, Measure::Emd)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("candidate 1"), "{e}");
         assert!(nearest(q, &[c], f64::NAN, Measure::Emd).is_err());
-        let e = nearest(q, &[c_bad], 5.0, Measure::Kl).unwrap_err().to_string();
+        let e = nearest(q, &[c_bad], 5.0, Measure::Kl)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("candidate 0") && e.contains("aligned"), "{e}");
         assert!(Measure::parse("l2").is_err());
     }

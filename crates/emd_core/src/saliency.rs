@@ -130,7 +130,13 @@ impl<'a> ImageView<'a> {
                 ),
             ));
         }
-        Ok(Self { data, height, width, channels, row_stride })
+        Ok(Self {
+            data,
+            height,
+            width,
+            channels,
+            row_stride,
+        })
     }
 
     /// A C-contiguous gray image.
@@ -223,14 +229,24 @@ pub struct VsfOptions {
 
 impl Default for VsfOptions {
     fn default() -> Self {
-        Self { threads: 1, isa: None, min_pixels_per_thread: MIN_PIXELS_PER_THREAD }
+        Self {
+            threads: 1,
+            isa: None,
+            min_pixels_per_thread: MIN_PIXELS_PER_THREAD,
+        }
     }
 }
 
 /// VSF saliency map of `image` (H×W, row-major, values in [0, 1] in steps of 1/255),
 /// identical to `cv2.saliency.StaticSaliencyFineGrained().computeSaliency(image)`.
 pub fn saliency_vsf(image: &ImageView<'_>, threads: usize) -> Result<Vec<f32>> {
-    saliency_vsf_with(image, VsfOptions { threads, ..VsfOptions::default() })
+    saliency_vsf_with(
+        image,
+        VsfOptions {
+            threads,
+            ..VsfOptions::default()
+        },
+    )
 }
 
 /// [`saliency_vsf`] with explicit [`VsfOptions`].
@@ -303,7 +319,11 @@ pub fn saliency_vsf_in(
     if out.len() != h * w {
         return Err(CoreError::invalid(
             "out",
-            format!("has {} elements, the {h}×{w} image needs {}", out.len(), h * w),
+            format!(
+                "has {} elements, the {h}×{w} image needs {}",
+                out.len(),
+                h * w
+            ),
         ));
     }
     if opts.threads == 0 {
@@ -313,7 +333,10 @@ pub fn saliency_vsf_in(
         None => Isa::detect(),
         Some(isa) if isa.is_available() => isa,
         Some(isa) => {
-            return Err(CoreError::invalid("isa", format!("{isa:?} is not supported by this CPU")))
+            return Err(CoreError::invalid(
+                "isa",
+                format!("{isa:?} is not supported by this CPU"),
+            ))
         }
     };
     if h * w == 1 {
@@ -322,7 +345,11 @@ pub fn saliency_vsf_in(
         return Ok(());
     }
     // Starting a thread costs tens of µs: each must get at least ~64 Ki pixels and 16 rows.
-    let threads = opts.threads.min(h.div_ceil(16)).min((h * w).div_ceil(opts.min_pixels_per_thread.max(1))).max(1);
+    let threads = opts
+        .threads
+        .min(h.div_ceil(16))
+        .min((h * w).div_ceil(opts.min_pixels_per_thread.max(1)))
+        .max(1);
     let bands = split_rows(h, threads);
     let stride = integral_stride(w);
     let (gray, integral) = workspace.buffers(h, w);
@@ -342,11 +369,14 @@ pub fn saliency_vsf_in(
             int_rest = ir;
             jobs.push((y0, y1, g, i));
         }
-        run_parallel(jobs, |(y0, y1, g, i)| dispatch::smooth_band(isa, image, y0, y1, g, i, false));
+        run_parallel(jobs, |(y0, y1, g, i)| {
+            dispatch::smooth_band(isa, image, y0, y1, g, i, false)
+        });
         // Stage 2 (column stripes): I[y] += I[y−1], sequential in y, so split across columns.
         let parts = threads.min(stride.div_ceil(256)).max(1);
         let cols = split_rows(stride, parts);
-        let mut per_part: Vec<Vec<&mut [f32]>> = (0..parts).map(|_| Vec::with_capacity(h + 1)).collect();
+        let mut per_part: Vec<Vec<&mut [f32]>> =
+            (0..parts).map(|_| Vec::with_capacity(h + 1)).collect();
         for row in integral.chunks_exact_mut(stride) {
             let mut rest = row;
             for (k, &(c0, c1)) in cols.iter().enumerate() {
@@ -355,7 +385,9 @@ pub fn saliency_vsf_in(
                 per_part[k].push(piece);
             }
         }
-        run_parallel(per_part, |mut rows| dispatch::accumulate_rows(isa, &mut rows));
+        run_parallel(per_part, |mut rows| {
+            dispatch::accumulate_rows(isa, &mut rows)
+        });
     }
     // Stage 3 (row bands): on/off responses summed over the six scales, packed into `out`.
     let mut max_on = 0u16;
@@ -370,7 +402,9 @@ pub fn saliency_vsf_in(
             out_rest = r;
             jobs.push((y0, y1, o));
         }
-        let maxima = run_parallel(jobs, |(y0, y1, o)| dispatch::scales_band(isa, gray, integral, h, w, y0, y1, o));
+        let maxima = run_parallel(jobs, |(y0, y1, o)| {
+            dispatch::scales_band(isa, gray, integral, h, w, y0, y1, o)
+        });
         for (a, b) in maxima {
             max_on = max_on.max(a);
             max_off = max_off.max(b);
@@ -395,7 +429,9 @@ pub fn saliency_vsf_in(
 /// Splits `0..n` into `parts` contiguous, nearly equal ranges (all non-empty when `parts ≤ n`).
 fn split_rows(n: usize, parts: usize) -> Vec<(usize, usize)> {
     let parts = parts.clamp(1, n.max(1));
-    (0..parts).map(|k| (k * n / parts, (k + 1) * n / parts)).collect()
+    (0..parts)
+        .map(|k| (k * n / parts, (k + 1) * n / parts))
+        .collect()
 }
 
 /// Runs `f` on every job, the first on the calling thread and the others on scoped threads;
@@ -407,13 +443,19 @@ fn run_parallel<J: Send, R: Send>(jobs: Vec<J>, f: impl Fn(J) -> R + Sync) -> Ve
     }
     // Each job waits in a slot; whoever runs it takes it out, so a job whose thread could not be
     // started is still there for the calling thread.
-    let slots: Vec<std::sync::Mutex<Option<J>>> =
-        jobs.into_iter().map(|j| std::sync::Mutex::new(Some(j))).collect();
+    let slots: Vec<std::sync::Mutex<Option<J>>> = jobs
+        .into_iter()
+        .map(|j| std::sync::Mutex::new(Some(j)))
+        .collect();
     let take = |i: usize| slots[i].lock().unwrap_or_else(|e| e.into_inner()).take();
     let (f, take) = (&f, &take);
     std::thread::scope(|s| {
         let handles: Vec<_> = (1..slots.len())
-            .map(|i| std::thread::Builder::new().spawn_scoped(s, move || take(i).map(f)).ok())
+            .map(|i| {
+                std::thread::Builder::new()
+                    .spawn_scoped(s, move || take(i).map(f))
+                    .ok()
+            })
             .collect();
         let mut results: Vec<R> = take(0).map(f).into_iter().collect();
         for (i, handle) in handles.into_iter().enumerate() {
@@ -487,7 +529,11 @@ struct RowRing {
 
 impl RowRing {
     fn new(w: usize) -> Self {
-        Self { w, data: vec![0; 3 * w], tag: [usize::MAX; 3] }
+        Self {
+            w,
+            data: vec![0; 3 * w],
+            tag: [usize::MAX; 3],
+        }
     }
 
     /// The slot of row `r`, and whether the caller must (re)compute it there.
@@ -544,7 +590,11 @@ fn smooth_band_generic<K: BlockKernel>(
             if !stale {
                 continue;
             }
-            let rows = [reflect101(r as isize - 1, h), r, reflect101(r as isize + 1, h)];
+            let rows = [
+                reflect101(r as isize - 1, h),
+                r,
+                reflect101(r as isize + 1, h),
+            ];
             if image.channels == 1 {
                 let (a, b, c) = (image.row(rows[0]), image.row(rows[1]), image.row(rows[2]));
                 blur_row(a, b, c, &mut tmp0, ring1.row_mut(slot));
@@ -559,16 +609,31 @@ fn smooth_band_generic<K: BlockKernel>(
                     g[gi] = gs;
                 }
                 let dst = &mut ring1.data[slot * w..(slot + 1) * w];
-                blur_row(ring0.row(g[0]), ring0.row(g[1]), ring0.row(g[2]), &mut tmp0, dst);
+                blur_row(
+                    ring0.row(g[0]),
+                    ring0.row(g[1]),
+                    ring0.row(g[2]),
+                    &mut tmp0,
+                    dst,
+                );
             }
         }
         let dst = &mut gray_out[k * w..(k + 1) * w];
-        blur_row(ring1.row(slots[0]), ring1.row(slots[1]), ring1.row(slots[2]), &mut tmp, dst);
+        blur_row(
+            ring1.row(slots[0]),
+            ring1.row(slots[1]),
+            ring1.row(slots[2]),
+            &mut tmp,
+            dst,
+        );
         // Integer row prefix, exact in f32 (≤ 255·W < 2^24 for any W < 65 794); fused: plus
         // the integral row above, I[y+1] = I[y] + prefix, one f32 rounding.
         let (prev, row): (Option<&[f32]>, &mut [f32]) = if fused {
             let (done, rest) = integral_rows.split_at_mut((k + 1) * stride);
-            (Some(&done[k * stride + PAD + 1..k * stride + PAD + 1 + w]), &mut rest[..stride])
+            (
+                Some(&done[k * stride + PAD + 1..k * stride + PAD + 1 + w]),
+                &mut rest[..stride],
+            )
         } else {
             (None, &mut integral_rows[k * stride..(k + 1) * stride])
         };
@@ -657,7 +722,13 @@ fn scales_band_generic<K: BlockKernel>(
         .iter()
         .map(|&n| {
             (0..wl)
-                .map(|x| if x < w { ((x + n + 1).min(w) - (x + 1).saturating_sub(n)) as f32 } else { 2.0 })
+                .map(|x| {
+                    if x < w {
+                        ((x + n + 1).min(w) - (x + 1).saturating_sub(n)) as f32
+                    } else {
+                        2.0
+                    }
+                })
                 .collect()
         })
         .collect();
@@ -725,7 +796,10 @@ fn scales_band_generic<K: BlockKernel>(
                 }
             }
             // Whole padded rows (stride = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD).
-            rows[si] = [&integral[r1 * stride..(r1 + 1) * stride], &integral[r2 * stride..(r2 + 1) * stride]];
+            rows[si] = [
+                &integral[r1 * stride..(r1 + 1) * stride],
+                &integral[r2 * stride..(r2 + 1) * stride],
+            ];
         }
         let dens_rows: [&[f32]; 6] = std::array::from_fn(|si| &dens[si][..wl]);
         let recip_rows: [&[f32]; 6] = std::array::from_fn(|si| &recips[si][..wl]);
@@ -734,7 +808,15 @@ fn scales_band_generic<K: BlockKernel>(
         // SAFETY: `dens_rows` and `recip_rows` are exactly `wl` long, `centre` at least `wl` (checked); the rows
         // are `stride` = PAD + W + 1 + PAD + LANES ≥ PAD + 1 + wl + PAD long; K's instruction
         // set was checked by the dispatch that instantiated this function for it.
-        let (a, b) = unsafe { K::row(&rows, &dens_rows, &recip_rows, centre, &mut out[k * w..(k + 1) * w]) };
+        let (a, b) = unsafe {
+            K::row(
+                &rows,
+                &dens_rows,
+                &recip_rows,
+                centre,
+                &mut out[k * w..(k + 1) * w],
+            )
+        };
         max_on = max_on.max(a);
         max_off = max_off.max(b);
     }
@@ -806,7 +888,13 @@ trait BlockKernel {
     /// With wl = `out.len()` rounded up to a multiple of LANES: `dens`, `recips` and `centre`
     /// are at least wl long, the rows at least `PAD + 1 + wl + PAD`, and the CPU supports the
     /// kernel's instruction set.
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16);
+    unsafe fn row(
+        rows: &[[&[f32]; 2]; 6],
+        dens: &[&[f32]; 6],
+        recips: &[&[f32]; 6],
+        centre: &[u8],
+        out: &mut [f32],
+    ) -> (u16, u16);
 
     /// One integral row: `dst[x] = prev[x] + f32(src[0] + … + src[x])` (the prefix is exact),
     /// or the prefix alone without `prev`. All slices are `dst.len()` long; `scratch` is for
@@ -848,7 +936,13 @@ struct PortableKernel;
 
 impl BlockKernel for PortableKernel {
     #[inline(always)]
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], _recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+    unsafe fn row(
+        rows: &[[&[f32]; 2]; 6],
+        dens: &[&[f32]; 6],
+        _recips: &[&[f32]; 6],
+        centre: &[u8],
+        out: &mut [f32],
+    ) -> (u16, u16) {
         let w = out.len();
         let (mut max_on, mut max_off) = (0i32, 0i32);
         for x0 in (0..w).step_by(LANES) {
@@ -912,7 +1006,13 @@ impl BlockKernel for Avx512Kernel {
     /// code, which wraps |t| mod 256 as OpenCV does.
     #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq")]
     #[inline]
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+    unsafe fn row(
+        rows: &[[&[f32]; 2]; 6],
+        dens: &[&[f32]; 6],
+        recips: &[&[f32]; 6],
+        centre: &[u8],
+        out: &mut [f32],
+    ) -> (u16, u16) {
         use std::arch::x86_64::*;
         let w = out.len();
         let zero = _mm512_setzero_si512();
@@ -925,7 +1025,9 @@ impl BlockKernel for Avx512Kernel {
         // guarantees x + 16 ≤ wl ≤ every slice's length for every step start x below.
         macro_rules! centre {
             ($x:expr) => {
-                _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(centre.as_ptr().add($x).cast()) }))
+                _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(unsafe {
+                    _mm_loadu_si128(centre.as_ptr().add($x).cast())
+                }))
             };
         }
         // t = trunc(c − (S − c)/den) of scale `si` at columns x..x+16; the box edges are constant
@@ -934,11 +1036,19 @@ impl BlockKernel for Avx512Kernel {
             ($si:expr, $x:expr, $c:expr) => {{
                 let [top, bottom] = rows[$si];
                 let n = SURROUND_HALF_SIZES[$si] as isize;
-                let (top, bottom) = unsafe { (top.as_ptr().add(PAD + 1 + $x), bottom.as_ptr().add(PAD + 1 + $x)) };
+                let (top, bottom) = unsafe {
+                    (
+                        top.as_ptr().add(PAD + 1 + $x),
+                        bottom.as_ptr().add(PAD + 1 + $x),
+                    )
+                };
                 let s = unsafe {
                     _mm512_sub_ps(
                         _mm512_sub_ps(
-                            _mm512_add_ps(_mm512_loadu_ps(bottom.offset(n)), _mm512_loadu_ps(top.offset(-n))),
+                            _mm512_add_ps(
+                                _mm512_loadu_ps(bottom.offset(n)),
+                                _mm512_loadu_ps(top.offset(-n)),
+                            ),
                             _mm512_loadu_ps(bottom.offset(-n)),
                         ),
                         _mm512_loadu_ps(top.offset(n)),
@@ -964,11 +1074,16 @@ impl BlockKernel for Avx512Kernel {
                     let t = response!(si, x, c);
                     let a = _mm512_and_si512(_mm512_abs_epi32(t), low_byte);
                     acc_all = _mm512_add_epi32(acc_all, a);
-                    acc_on = _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
+                    acc_on =
+                        _mm512_mask_add_epi32(acc_on, _mm512_cmpgt_epi32_mask(t, zero), acc_on, a);
                 }
                 let acc_off = _mm512_sub_epi32(acc_all, acc_on);
                 let packed = _mm512_or_si512(acc_on, _mm512_slli_epi32::<16>(acc_off));
-                let valid: __mmask16 = if w - x >= 16 { !0 } else { (1u16 << (w - x)) - 1 };
+                let valid: __mmask16 = if w - x >= 16 {
+                    !0
+                } else {
+                    (1u16 << (w - x)) - 1
+                };
                 max_on = _mm512_mask_max_epi32(max_on, valid, max_on, acc_on);
                 max_off = _mm512_mask_max_epi32(max_off, valid, max_off, acc_off);
                 // SAFETY: the lanes stored are inside `out` (x + lane < w).
@@ -1000,8 +1115,14 @@ impl BlockKernel for Avx512Kernel {
                 // pixels x0..x0+16 as `on | off << 16`, the high halves x0+16..x0+32.
                 // SAFETY: x0 + 32 ≤ w = out.len().
                 unsafe {
-                    _mm512_storeu_si512(out.as_mut_ptr().add(x0).cast(), _mm512_unpacklo_epi16(on, off));
-                    _mm512_storeu_si512(out.as_mut_ptr().add(x0 + 16).cast(), _mm512_unpackhi_epi16(on, off));
+                    _mm512_storeu_si512(
+                        out.as_mut_ptr().add(x0).cast(),
+                        _mm512_unpacklo_epi16(on, off),
+                    );
+                    _mm512_storeu_si512(
+                        out.as_mut_ptr().add(x0 + 16).cast(),
+                        _mm512_unpackhi_epi16(on, off),
+                    );
                 }
             }
             x0 += 32;
@@ -1013,11 +1134,20 @@ impl BlockKernel for Avx512Kernel {
         // Fold the i16 maxima (non-negative) into the i32 ones.
         let widen = |v: __m512i| (v, _mm512_srli_epi32::<16>(v));
         let (lo, hi) = widen(max_on16);
-        max_on = _mm512_max_epi32(max_on, _mm512_max_epi32(_mm512_and_si512(lo, _mm512_set1_epi32(0xFFFF)), hi));
+        max_on = _mm512_max_epi32(
+            max_on,
+            _mm512_max_epi32(_mm512_and_si512(lo, _mm512_set1_epi32(0xFFFF)), hi),
+        );
         let (lo, hi) = widen(max_off16);
-        max_off = _mm512_max_epi32(max_off, _mm512_max_epi32(_mm512_and_si512(lo, _mm512_set1_epi32(0xFFFF)), hi));
+        max_off = _mm512_max_epi32(
+            max_off,
+            _mm512_max_epi32(_mm512_and_si512(lo, _mm512_set1_epi32(0xFFFF)), hi),
+        );
         // Sums of six u8 values: ≤ 1530.
-        (_mm512_reduce_max_epi32(max_on) as u16, _mm512_reduce_max_epi32(max_off) as u16)
+        (
+            _mm512_reduce_max_epi32(max_on) as u16,
+            _mm512_reduce_max_epi32(max_off) as u16,
+        )
     }
 
     /// [`BlockKernel::prefix_row`] with AVX-512: 16 bytes per step, scanned in a register by
@@ -1036,7 +1166,8 @@ impl BlockKernel for Avx512Kernel {
         let mut x = 0;
         while x + 16 <= n {
             // SAFETY (loads and the store): x + 16 ≤ n = every slice's length.
-            let mut v = _mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(src.as_ptr().add(x).cast()) });
+            let mut v =
+                _mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(src.as_ptr().add(x).cast()) });
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<15>(v, zero));
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<14>(v, zero));
             v = _mm512_add_epi32(v, _mm512_alignr_epi32::<12>(v, zero));
@@ -1083,7 +1214,9 @@ impl BlockKernel for Avx512Kernel {
         while x + 16 <= n {
             // SAFETY: the 48 bytes of pixels x..x+16 are inside `src` (3·(x + 16) ≤ src.len());
             // the other 16 bytes are masked off (not read).
-            let v = unsafe { _mm512_maskz_loadu_epi8(0x0000_FFFF_FFFF_FFFF, src.as_ptr().add(3 * x).cast()) };
+            let v = unsafe {
+                _mm512_maskz_loadu_epi8(0x0000_FFFF_FFFF_FFFF, src.as_ptr().add(3 * x).cast())
+            };
             let v = _mm512_permutex2var_epi32(v, idx, ones);
             let bg = _mm512_madd_epi16(_mm512_shuffle_epi8(v, bg_ctl), bg_w);
             let r1 = _mm512_madd_epi16(_mm512_shuffle_epi8(v, r1_ctl), r1_w);
@@ -1109,7 +1242,13 @@ impl BlockKernel for Avx2Kernel {
     /// for the last, partial step.
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    unsafe fn row(rows: &[[&[f32]; 2]; 6], dens: &[&[f32]; 6], recips: &[&[f32]; 6], centre: &[u8], out: &mut [f32]) -> (u16, u16) {
+    unsafe fn row(
+        rows: &[[&[f32]; 2]; 6],
+        dens: &[&[f32]; 6],
+        recips: &[&[f32]; 6],
+        centre: &[u8],
+        out: &mut [f32],
+    ) -> (u16, u16) {
         use std::arch::x86_64::*;
         let w = out.len();
         let zero = _mm256_setzero_si256();
@@ -1122,18 +1261,28 @@ impl BlockKernel for Avx2Kernel {
         // slice's length for every step start x below.
         macro_rules! centre {
             ($x:expr) => {
-                _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(unsafe { _mm_loadl_epi64(centre.as_ptr().add($x).cast()) }))
+                _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(unsafe {
+                    _mm_loadl_epi64(centre.as_ptr().add($x).cast())
+                }))
             };
         }
         macro_rules! response {
             ($si:expr, $x:expr, $c:expr) => {{
                 let [top, bottom] = rows[$si];
                 let n = SURROUND_HALF_SIZES[$si] as isize;
-                let (top, bottom) = unsafe { (top.as_ptr().add(PAD + 1 + $x), bottom.as_ptr().add(PAD + 1 + $x)) };
+                let (top, bottom) = unsafe {
+                    (
+                        top.as_ptr().add(PAD + 1 + $x),
+                        bottom.as_ptr().add(PAD + 1 + $x),
+                    )
+                };
                 let s = unsafe {
                     _mm256_sub_ps(
                         _mm256_sub_ps(
-                            _mm256_add_ps(_mm256_loadu_ps(bottom.offset(n)), _mm256_loadu_ps(top.offset(-n))),
+                            _mm256_add_ps(
+                                _mm256_loadu_ps(bottom.offset(n)),
+                                _mm256_loadu_ps(top.offset(-n)),
+                            ),
                             _mm256_loadu_ps(bottom.offset(-n)),
                         ),
                         _mm256_loadu_ps(top.offset(n)),
@@ -1156,7 +1305,8 @@ impl BlockKernel for Avx2Kernel {
                     let t = response!(si, x, c);
                     let a = _mm256_and_si256(_mm256_abs_epi32(t), low_byte);
                     acc_all = _mm256_add_epi32(acc_all, a);
-                    acc_on = _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
+                    acc_on =
+                        _mm256_add_epi32(acc_on, _mm256_and_si256(a, _mm256_cmpgt_epi32(t, zero)));
                 }
                 let acc_off = _mm256_sub_epi32(acc_all, acc_on);
                 let packed = _mm256_or_si256(acc_on, _mm256_slli_epi32::<16>(acc_off));
@@ -1190,8 +1340,14 @@ impl BlockKernel for Avx2Kernel {
                 max_off16 = _mm256_max_epi16(max_off16, off);
                 // SAFETY: x0 + 16 ≤ w = out.len().
                 unsafe {
-                    _mm256_storeu_si256(out.as_mut_ptr().add(x0).cast(), _mm256_unpacklo_epi16(on, off));
-                    _mm256_storeu_si256(out.as_mut_ptr().add(x0 + 8).cast(), _mm256_unpackhi_epi16(on, off));
+                    _mm256_storeu_si256(
+                        out.as_mut_ptr().add(x0).cast(),
+                        _mm256_unpacklo_epi16(on, off),
+                    );
+                    _mm256_storeu_si256(
+                        out.as_mut_ptr().add(x0 + 8).cast(),
+                        _mm256_unpackhi_epi16(on, off),
+                    );
                 }
             }
             x0 += 16;
@@ -1200,7 +1356,8 @@ impl BlockKernel for Avx2Kernel {
             step8!(x0);
             x0 += 8;
         }
-        let (mut l_on, mut l_off, mut l_on16, mut l_off16) = ([0i32; 8], [0i32; 8], [0u16; 16], [0u16; 16]);
+        let (mut l_on, mut l_off, mut l_on16, mut l_off16) =
+            ([0i32; 8], [0i32; 8], [0u16; 16], [0u16; 16]);
         // SAFETY: 32 bytes each.
         unsafe {
             _mm256_storeu_si256(l_on.as_mut_ptr().cast(), max_on);
@@ -1209,8 +1366,14 @@ impl BlockKernel for Avx2Kernel {
             _mm256_storeu_si256(l_off16.as_mut_ptr().cast(), max_off16);
         }
         // Sums of six u8 values: ≤ 1530.
-        let on = l_on.into_iter().fold(0, i32::max).max(l_on16.into_iter().fold(0, u16::max) as i32);
-        let off = l_off.into_iter().fold(0, i32::max).max(l_off16.into_iter().fold(0, u16::max) as i32);
+        let on = l_on
+            .into_iter()
+            .fold(0, i32::max)
+            .max(l_on16.into_iter().fold(0, u16::max) as i32);
+        let off = l_off
+            .into_iter()
+            .fold(0, i32::max)
+            .max(l_off16.into_iter().fold(0, u16::max) as i32);
         (on as u16, off as u16)
     }
 }
@@ -1252,7 +1415,12 @@ impl FinalLuts {
         for (s, e) in out.iter_mut().enumerate().take(511) {
             *e = to_output(combine(s as u16, mx));
         }
-        Self { max_on, max_off, mx, out }
+        Self {
+            max_on,
+            max_off,
+            mx,
+            out,
+        }
     }
 
     /// Replaces every packed `on | off << 16` (stage 3's output, as f32 bits) by its map value.
@@ -1381,7 +1549,11 @@ mod dispatch {
         };
     }
     isa_module!(avx2, "avx2", Avx2Kernel);
-    isa_module!(avx512, "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq", Avx512Kernel);
+    isa_module!(
+        avx512,
+        "avx2,fma,avx512f,avx512bw,avx512vl,avx512dq",
+        Avx512Kernel
+    );
 
     pub(super) fn smooth_band(
         isa: Isa,
@@ -1463,7 +1635,8 @@ mod tests {
                     row[x]
                 } else {
                     let p = &row[3 * x..3 * x + 3];
-                    ((3735 * p[0] as u32 + 19235 * p[1] as u32 + 9798 * p[2] as u32 + 16384) >> 15) as u8
+                    ((3735 * p[0] as u32 + 19235 * p[1] as u32 + 9798 * p[2] as u32 + 16384) >> 15)
+                        as u8
                 };
             }
         }
@@ -1537,19 +1710,39 @@ mod tests {
     }
 
     fn isas() -> Vec<Isa> {
-        [Isa::Portable, Isa::Avx2, Isa::Avx512].into_iter().filter(|i| i.is_available()).collect()
+        [Isa::Portable, Isa::Avx2, Isa::Avx512]
+            .into_iter()
+            .filter(|i| i.is_available())
+            .collect()
     }
 
     #[test]
     fn equals_reference_on_all_isas_and_thread_counts() {
-        for &(h, w) in &[(1usize, 1usize), (1, 7), (9, 1), (2, 2), (17, 33), (64, 48), (130, 250), (241, 3)] {
+        for &(h, w) in &[
+            (1usize, 1usize),
+            (1, 7),
+            (9, 1),
+            (2, 2),
+            (17, 33),
+            (64, 48),
+            (130, 250),
+            (241, 3),
+        ] {
             for ch in [1usize, 3] {
                 let data = noise(h * w * ch, (h * 1000 + w + ch) as u64);
                 let img = ImageView::new(&data, h, w, ch, w * ch).unwrap();
                 let want = reference(&img);
                 for isa in isas() {
                     for threads in [1, 2, 3] {
-                        let got = saliency_vsf_with(&img, VsfOptions { threads, isa: Some(isa), min_pixels_per_thread: 1 }).unwrap();
+                        let got = saliency_vsf_with(
+                            &img,
+                            VsfOptions {
+                                threads,
+                                isa: Some(isa),
+                                min_pixels_per_thread: 1,
+                            },
+                        )
+                        .unwrap();
                         assert!(got == want, "{h}x{w}x{ch} {isa:?} threads={threads}");
                     }
                 }
@@ -1574,8 +1767,17 @@ mod tests {
             let bf = b as f32;
             let y = 1.0 / bf;
             let mut check = |a: f32| {
-                assert_eq!(exact_quotient_f32(a, bf, y).to_bits(), (a / bf).to_bits(), "a={a:e} b={b}");
-                assert_eq!(exact_quotient_f32(-a, bf, y).to_bits(), (-a / bf).to_bits(), "a={:e} b={b}", -a);
+                assert_eq!(
+                    exact_quotient_f32(a, bf, y).to_bits(),
+                    (a / bf).to_bits(),
+                    "a={a:e} b={b}"
+                );
+                assert_eq!(
+                    exact_quotient_f32(-a, bf, y).to_bits(),
+                    (-a / bf).to_bits(),
+                    "a={:e} b={b}",
+                    -a
+                );
                 checked += 1;
             };
             assert_eq!(exact_quotient_f32(0.0, bf, y).to_bits(), 0);
@@ -1584,7 +1786,9 @@ mod tests {
                 check(f32::from_bits((next() % 0x7E00_0000) as u32 + 0x0100_0000));
                 // A midpoint M between two neighbouring floats (a quotient in [1, 2^24)), and the
                 // float numerators nearest to b·M.
-                let m = f64::from_bits(((next() % (24 << 52)) + (1023 << 52)) & !((1 << 28) - 1) | (1 << 28));
+                let m = f64::from_bits(
+                    ((next() % (24 << 52)) + (1023 << 52)) & !((1 << 28) - 1) | (1 << 28),
+                );
                 let near = (m * b as f64) as f32;
                 for k in -2i32..=2 {
                     check(f32::from_bits((near.to_bits() as i32 + k) as u32));
@@ -1607,7 +1811,12 @@ mod tests {
             s ^= s << 17;
             s
         };
-        for (case, &w) in [1usize, 15, 16, 31, 32, 33, 70, 100, 129].iter().cycle().take(60).enumerate() {
+        for (case, &w) in [1usize, 15, 16, 31, 32, 33, 70, 100, 129]
+            .iter()
+            .cycle()
+            .take(60)
+            .enumerate()
+        {
             let wl = w.div_ceil(LANES) * LANES;
             let stride = integral_stride(w);
             // The integral of a random 240-row image (so |t| ≤ 255) and the true denominators
@@ -1632,7 +1841,14 @@ mod tests {
                 rows_store.push(integ[121 + n].clone());
                 dens_store.push(
                     (0..wl)
-                        .map(|x| if x < w { (((x + n + 1).min(w) - (x + 1).saturating_sub(n)) * 2 * n) as f32 - 1.0 } else { 1.0 })
+                        .map(|x| {
+                            if x < w {
+                                (((x + n + 1).min(w) - (x + 1).saturating_sub(n)) * 2 * n) as f32
+                                    - 1.0
+                            } else {
+                                1.0
+                            }
+                        })
                         .collect(),
                 );
             }
@@ -1647,15 +1863,40 @@ mod tests {
                     }
                 }
             }
-            let rows: [[&[f32]; 2]; 6] = std::array::from_fn(|si| [&rows_store[2 * si][..], &rows_store[2 * si + 1][..]]);
-            let recips_store: Vec<Vec<f32>> = dens_store.iter().map(|d| d.iter().map(|&d| 1.0 / d).collect()).collect();
+            let rows: [[&[f32]; 2]; 6] =
+                std::array::from_fn(|si| [&rows_store[2 * si][..], &rows_store[2 * si + 1][..]]);
+            let recips_store: Vec<Vec<f32>> = dens_store
+                .iter()
+                .map(|d| d.iter().map(|&d| 1.0 / d).collect())
+                .collect();
             let dens: [&[f32]; 6] = std::array::from_fn(|si| &dens_store[si][..]);
             let recips: [&[f32]; 6] = std::array::from_fn(|si| &recips_store[si][..]);
-            let centre: Vec<u8> = (0..wl).map(|x| if x < w { (integ[121][PAD + 1 + x] - integ[120][PAD + 1 + x] - if x > 0 { integ[121][PAD + x] - integ[120][PAD + x] } else { 0.0 }) as u8 } else { 0 }).collect();
+            let centre: Vec<u8> = (0..wl)
+                .map(|x| {
+                    if x < w {
+                        (integ[121][PAD + 1 + x]
+                            - integ[120][PAD + 1 + x]
+                            - if x > 0 {
+                                integ[121][PAD + x] - integ[120][PAD + x]
+                            } else {
+                                0.0
+                            }) as u8
+                    } else {
+                        0
+                    }
+                })
+                .collect();
             let mut want = vec![0.0f32; w];
             // SAFETY: all slices have the lengths `row` requires (wl, stride ≥ PAD + 1 + wl + PAD).
-            let want_max = unsafe { PortableKernel::row(&rows, &dens, &recips, &centre, &mut want) };
-            type RowFn = unsafe fn(&[[&[f32]; 2]; 6], &[&[f32]; 6], &[&[f32]; 6], &[u8], &mut [f32]) -> (u16, u16);
+            let want_max =
+                unsafe { PortableKernel::row(&rows, &dens, &recips, &centre, &mut want) };
+            type RowFn = unsafe fn(
+                &[[&[f32]; 2]; 6],
+                &[&[f32]; 6],
+                &[&[f32]; 6],
+                &[u8],
+                &mut [f32],
+            ) -> (u16, u16);
             let mut kernels: Vec<(&str, RowFn)> = Vec::new();
             if Isa::Avx2.is_available() {
                 kernels.push(("avx2", Avx2Kernel::row));
@@ -1703,7 +1944,9 @@ mod tests {
         data[25 * w + 50] = 255;
         let img = ImageView::gray(&data, h, w).unwrap();
         let map = saliency_vsf(&img, 1).unwrap();
-        let best = (0..h * w).max_by(|&a, &b| map[a].total_cmp(&map[b]).then(b.cmp(&a))).unwrap();
+        let best = (0..h * w)
+            .max_by(|&a, &b| map[a].total_cmp(&map[b]).then(b.cmp(&a)))
+            .unwrap();
         assert_eq!((best / w, best % w), (25, 50));
         assert_eq!(map[best], 1.0);
         // Far from the dot nothing responds.

@@ -45,7 +45,10 @@ impl Xoshiro256StarStar {
     pub fn seed_from_u64(seed: u64) -> Self {
         let mut sm = SplitMix64::new(seed);
         let s = [sm.next_u64(), sm.next_u64(), sm.next_u64(), sm.next_u64()];
-        Self { s, spare_normal: None }
+        Self {
+            s,
+            spare_normal: None,
+        }
     }
 
     /// The next 64 random bits.
@@ -107,7 +110,10 @@ fn check_size(saliency: &[f32]) -> Result<()> {
         return Err(CoreError::invalid("saliency", "is empty"));
     }
     if n > u32::MAX as usize {
-        return Err(CoreError::invalid("saliency", format!("has {n} pixels, more than 2^32 − 1")));
+        return Err(CoreError::invalid(
+            "saliency",
+            format!("has {n} pixels, more than 2^32 − 1"),
+        ));
     }
     Ok(())
 }
@@ -133,7 +139,10 @@ pub fn top_l_indices_by_sort(saliency: &[f32], l: usize) -> Result<Vec<u32>> {
     if let Some(i) = saliency.iter().position(|v| !v.is_finite()) {
         return Err(CoreError::invalid(
             "saliency",
-            format!("holds a non-finite value ({}) at flat index {i}", saliency[i]),
+            format!(
+                "holds a non-finite value ({}) at flat index {i}",
+                saliency[i]
+            ),
         ));
     }
     check_l(n, l)?;
@@ -289,7 +298,10 @@ pub fn sample_hypothetic_gaze(
     seed: u64,
 ) -> Result<Vec<[f64; 2]>> {
     if height == 0 || width == 0 {
-        return Err(CoreError::invalid("saliency", format!("is empty ({height}×{width})")));
+        return Err(CoreError::invalid(
+            "saliency",
+            format!("is empty ({height}×{width})"),
+        ));
     }
     if height.checked_mul(width) != Some(saliency.len()) {
         return Err(CoreError::invalid(
@@ -326,7 +338,10 @@ mod tests {
     #[test]
     fn xoshiro_reference_vector() {
         // First outputs of xoshiro256** for state {1, 2, 3, 4} (the reference C code).
-        let mut r = Xoshiro256StarStar { s: [1, 2, 3, 4], spare_normal: None };
+        let mut r = Xoshiro256StarStar {
+            s: [1, 2, 3, 4],
+            spare_normal: None,
+        };
         let got: Vec<u64> = (0..4).map(|_| r.next_u64()).collect();
         assert_eq!(got, vec![11520, 0, 1509978240, 1215971899390074240]);
     }
@@ -363,8 +378,21 @@ mod tests {
 
     #[test]
     fn key_order_matches_numeric_order() {
-        let s = [-1.5f32, 0.0, -0.0, 2.0, -3.0e-41, 1.0e-41, f32::MAX, f32::MIN, 0.25];
-        assert_eq!(top_l_indices(&s, s.len()).unwrap(), vec![6, 3, 8, 5, 1, 2, 4, 0, 7]);
+        let s = [
+            -1.5f32,
+            0.0,
+            -0.0,
+            2.0,
+            -3.0e-41,
+            1.0e-41,
+            f32::MAX,
+            f32::MIN,
+            0.25,
+        ];
+        assert_eq!(
+            top_l_indices(&s, s.len()).unwrap(),
+            vec![6, 3, 8, 5, 1, 2, 4, 0, 7]
+        );
     }
 
     #[test]
@@ -414,7 +442,10 @@ mod tests {
             hist[r * 3 / l] += 1;
         }
         // |z| < 1, 1 ≤ |z| < 2, |z| ≥ 2: 68.3 %, 27.2 %, 4.6 %.
-        let frac: Vec<f64> = hist.iter().map(|&c| c as f64 / ranks.len() as f64).collect();
+        let frac: Vec<f64> = hist
+            .iter()
+            .map(|&c| c as f64 / ranks.len() as f64)
+            .collect();
         assert!((frac[0] - 0.6827).abs() < 0.015, "{frac:?}");
         assert!((frac[1] - 0.2718).abs() < 0.015, "{frac:?}");
         assert!((frac[2] - 0.0455).abs() < 0.01, "{frac:?}");
@@ -422,7 +453,9 @@ mod tests {
 
     /// A map of `n` values `f32(L) · f32(1/255)` with `L` uniform among the top `n_levels` levels.
     fn quantised_map(rng: &mut Xoshiro256StarStar, n: usize, n_levels: u64) -> Vec<f32> {
-        (0..n).map(|_| LEVEL_VALUE[(255 - rng.next_u64() % n_levels) as usize]).collect()
+        (0..n)
+            .map(|_| LEVEL_VALUE[(255 - rng.next_u64() % n_levels) as usize])
+            .collect()
     }
 
     #[test]
@@ -445,7 +478,10 @@ mod tests {
                     }
                 }
             }
-            assert!(quantised_levels(&s).is_some(), "case {case}: map not recognised as quantised");
+            assert!(
+                quantised_levels(&s).is_some(),
+                "case {case}: map not recognised as quantised"
+            );
             let l = match case % 4 {
                 0 => n,
                 1 => 1,
@@ -453,7 +489,10 @@ mod tests {
             };
             let fast = top_l_indices(&s, l).unwrap();
             let general = top_l_indices_by_sort(&s, l).unwrap();
-            assert_eq!(fast, general, "case {case}: {h}×{w}, l = {l}, {n_levels} levels");
+            assert_eq!(
+                fast, general,
+                "case {case}: {h}×{w}, l = {l}, {n_levels} levels"
+            );
             let k = 1 + (rng.next_u64() as usize) % l;
             let seed = rng.next_u64();
             assert_eq!(
@@ -479,13 +518,20 @@ mod tests {
             f32::NEG_INFINITY,
             256.0 / 255.0,
         ];
-        bad_values.extend((0..256).map(|i| i as f32 / 255.0).filter(|v| !LEVEL_VALUE.contains(v)));
+        bad_values.extend(
+            (0..256)
+                .map(|i| i as f32 / 255.0)
+                .filter(|v| !LEVEL_VALUE.contains(v)),
+        );
         for &bad in &bad_values {
             let mut s = base.clone();
             s[599 - (bad.to_bits() as usize % 600)] = bad;
             assert!(quantised_levels(&s).is_none(), "{bad} taken for a level");
             if bad.is_finite() {
-                assert_eq!(top_l_indices(&s, 100).unwrap(), top_l_indices_by_sort(&s, 100).unwrap());
+                assert_eq!(
+                    top_l_indices(&s, 100).unwrap(),
+                    top_l_indices_by_sort(&s, 100).unwrap()
+                );
             } else {
                 assert!(top_l_indices(&s, 100).is_err());
             }

@@ -39,10 +39,16 @@ impl Signature {
 
 fn check_bins(bin_width: f64, origin: f64) -> Result<()> {
     if !bin_width.is_finite() || bin_width <= 0.0 {
-        return Err(CoreError::invalid("bin_width", format!("must be finite and > 0, got {bin_width}")));
+        return Err(CoreError::invalid(
+            "bin_width",
+            format!("must be finite and > 0, got {bin_width}"),
+        ));
     }
     if !origin.is_finite() {
-        return Err(CoreError::invalid("origin", format!("must be finite, got {origin}")));
+        return Err(CoreError::invalid(
+            "origin",
+            format!("must be finite, got {origin}"),
+        ));
     }
     Ok(())
 }
@@ -52,7 +58,13 @@ fn check_values(values: &[f64]) -> Result<()> {
         return Err(CoreError::invalid("values", "is empty"));
     }
     if let Some(k) = values.iter().position(|v| !v.is_finite()) {
-        return Err(CoreError::invalid("values", format!("contains a non-finite value ({}) at flat index {k}", values[k])));
+        return Err(CoreError::invalid(
+            "values",
+            format!(
+                "contains a non-finite value ({}) at flat index {k}",
+                values[k]
+            ),
+        ));
     }
     Ok(())
 }
@@ -61,7 +73,10 @@ fn check_values(values: &[f64]) -> Result<()> {
 fn bin_index(x: f64, bin_width: f64, origin: f64) -> Result<i64> {
     let t = ((x - origin) / bin_width).floor();
     if !t.is_finite() || t.abs() > 9.0e15 {
-        return Err(CoreError::invalid("bin_width", format!("value {x} falls into bin {t}, out of range (bin width too small?)")));
+        return Err(CoreError::invalid(
+            "bin_width",
+            format!("value {x} falls into bin {t}, out of range (bin width too small?)"),
+        ));
     }
     Ok(t as i64)
 }
@@ -81,15 +96,30 @@ fn run_lengths<K: PartialEq + Copy>(sorted: &[K]) -> Vec<(K, usize)> {
 /// 1-D signature of `values` (histogram with bin width `bin_width` and origin `origin`).
 ///
 /// Weights are counts, or fractions of `values.len()` when `normalize` is true.
-pub fn signature_1d(values: &[f64], bin_width: f64, origin: f64, normalize: bool) -> Result<Signature> {
+pub fn signature_1d(
+    values: &[f64],
+    bin_width: f64,
+    origin: f64,
+    normalize: bool,
+) -> Result<Signature> {
     check_bins(bin_width, origin)?;
     check_values(values)?;
-    let mut idx = values.iter().map(|&x| bin_index(x, bin_width, origin)).collect::<Result<Vec<i64>>>()?;
+    let mut idx = values
+        .iter()
+        .map(|&x| bin_index(x, bin_width, origin))
+        .collect::<Result<Vec<i64>>>()?;
     idx.sort_unstable();
-    let scale = if normalize { 1.0 / values.len() as f64 } else { 1.0 };
+    let scale = if normalize {
+        1.0 / values.len() as f64
+    } else {
+        1.0
+    };
     let runs = run_lengths(&idx);
     Ok(Signature {
-        positions: runs.iter().map(|&(i, _)| origin + (i as f64 + 0.5) * bin_width).collect(),
+        positions: runs
+            .iter()
+            .map(|&(i, _)| origin + (i as f64 + 0.5) * bin_width)
+            .collect(),
         weights: runs.iter().map(|&(_, c)| c as f64 * scale).collect(),
         dim: 1,
     })
@@ -101,11 +131,22 @@ pub fn signature_2d(xy: &[f64], cell: f64, origin: f64, normalize: bool) -> Resu
     check_bins(cell, origin)?;
     check_values(xy)?;
     if !xy.len().is_multiple_of(2) {
-        return Err(CoreError::invalid("values", format!("2-D points need an even number of coordinates, got {}", xy.len())));
+        return Err(CoreError::invalid(
+            "values",
+            format!(
+                "2-D points need an even number of coordinates, got {}",
+                xy.len()
+            ),
+        ));
     }
     let mut idx = xy
         .chunks_exact(2)
-        .map(|p| Ok((bin_index(p[0], cell, origin)?, bin_index(p[1], cell, origin)?)))
+        .map(|p| {
+            Ok((
+                bin_index(p[0], cell, origin)?,
+                bin_index(p[1], cell, origin)?,
+            ))
+        })
         .collect::<Result<Vec<(i64, i64)>>>()?;
     idx.sort_unstable();
     let n = xy.len() / 2;
@@ -116,7 +157,11 @@ pub fn signature_2d(xy: &[f64], cell: f64, origin: f64, normalize: bool) -> Resu
         positions.push(origin + (ix as f64 + 0.5) * cell);
         positions.push(origin + (iy as f64 + 0.5) * cell);
     }
-    Ok(Signature { positions, weights: runs.iter().map(|&(_, c)| c as f64 * scale).collect(), dim: 2 })
+    Ok(Signature {
+        positions,
+        weights: runs.iter().map(|&(_, c)| c as f64 * scale).collect(),
+        dim: 2,
+    })
 }
 
 /// Raw points (`values.len() / dim` of them) with unit weights (or `1/n` when `normalize`).
@@ -126,11 +171,21 @@ pub fn signature_points(values: &[f64], dim: usize, normalize: bool) -> Result<S
     }
     check_values(values)?;
     if !values.len().is_multiple_of(dim) {
-        return Err(CoreError::invalid("values", format!("length {} is not a multiple of the dimension {dim}", values.len())));
+        return Err(CoreError::invalid(
+            "values",
+            format!(
+                "length {} is not a multiple of the dimension {dim}",
+                values.len()
+            ),
+        ));
     }
     let n = values.len() / dim;
     let w = if normalize { 1.0 / n as f64 } else { 1.0 };
-    Ok(Signature { positions: values.to_vec(), weights: vec![w; n], dim })
+    Ok(Signature {
+        positions: values.to_vec(),
+        weights: vec![w; n],
+        dim,
+    })
 }
 
 #[cfg(test)]

@@ -26,7 +26,10 @@ fn check_flow(f: &[f64], wa: &[f64], wb: &[f64]) {
         assert!(s <= wb[j] + 1e-9 * scale, "col {j}: {s} > {}", wb[j]);
     }
     let s: f64 = f.iter().sum();
-    assert!((s - total).abs() <= 1e-9 * scale, "total flow {s} != {total}");
+    assert!(
+        (s - total).abs() <= 1e-9 * scale,
+        "total flow {s} != {total}"
+    );
 }
 
 #[test]
@@ -127,7 +130,11 @@ fn highly_degenerate_2d_grid() {
     let w = vec![1.0; 64];
     let d = emd(&w, &w, pts(&a, &b, 2)).unwrap();
     assert!(d.abs() < 1e-12, "same point sets permuted: {d}");
-    let shifted: Vec<f64> = a.iter().enumerate().map(|(k, &v)| if k % 2 == 0 { v + 3.0 } else { v }).collect();
+    let shifted: Vec<f64> = a
+        .iter()
+        .enumerate()
+        .map(|(k, &v)| if k % 2 == 0 { v + 3.0 } else { v })
+        .collect();
     let d = emd(&w, &w, pts(&a, &shifted, 2)).unwrap();
     // Moving a grid by 3 along x: no plan beats moving every point by 3 (the means differ by 3).
     assert!((d - 3.0).abs() < 1e-12, "{d}");
@@ -138,11 +145,24 @@ fn solver_reuse_matches_fresh() {
     let mut s = Solver::new();
     let a = [0.0, 1.0, 2.0, 3.0, 4.0];
     let b = [0.5, 3.5];
-    let d1 = s.emd(&[1.0, 2.0, 3.0, 4.0, 5.0], &[7.0, 8.0], pts(&a, &b, 1)).unwrap();
-    let _ = s.emd(&[1.0; 4], &[1.0; 4], pts(&[0.0, 0.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0], &[1.0; 8], 2)).unwrap();
-    let d2 = s.emd(&[1.0, 2.0, 3.0, 4.0, 5.0], &[7.0, 8.0], pts(&a, &b, 1)).unwrap();
+    let d1 = s
+        .emd(&[1.0, 2.0, 3.0, 4.0, 5.0], &[7.0, 8.0], pts(&a, &b, 1))
+        .unwrap();
+    let _ = s
+        .emd(
+            &[1.0; 4],
+            &[1.0; 4],
+            pts(&[0.0, 0.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0], &[1.0; 8], 2),
+        )
+        .unwrap();
+    let d2 = s
+        .emd(&[1.0, 2.0, 3.0, 4.0, 5.0], &[7.0, 8.0], pts(&a, &b, 1))
+        .unwrap();
     assert_eq!(d1, d2);
-    assert_eq!(d1, emd(&[1.0, 2.0, 3.0, 4.0, 5.0], &[7.0, 8.0], pts(&a, &b, 1)).unwrap());
+    assert_eq!(
+        d1,
+        emd(&[1.0, 2.0, 3.0, 4.0, 5.0], &[7.0, 8.0], pts(&a, &b, 1)).unwrap()
+    );
 }
 
 #[test]
@@ -150,12 +170,18 @@ fn sorted_1d_equal_mass_needs_no_pivot() {
     // With the optimality test forced on (release builds skip it on this provably optimal basis).
     let mut s = Solver::new().verify_optimality(true);
     let pa: Vec<f64> = (0..64).map(|i| i as f64 * 0.7).collect();
-    let pb: Vec<f64> = (0..64).map(|i| (i as f64 * 1.3).sin() * 20.0 + 20.0).collect();
+    let pb: Vec<f64> = (0..64)
+        .map(|i| (i as f64 * 1.3).sin() * 20.0 + 20.0)
+        .collect();
     let wa: Vec<f64> = (0..64).map(|i| ((i * 7) % 5) as f64 + 1.0).collect();
     let total: f64 = wa.iter().sum();
     let wb: Vec<f64> = vec![total / 64.0; 64];
     let d = s.emd(&wa, &wb, pts(&pa, &pb, 1)).unwrap();
-    assert_eq!(s.iterations(), 0, "north-west corner on sorted positions is optimal (Monge)");
+    assert_eq!(
+        s.iterations(),
+        0,
+        "north-west corner on sorted positions is optimal (Monge)"
+    );
     assert!(rel(d, emd_1d_exact(&pa, &wa, &pb, &wb).unwrap()) < 1e-12);
 }
 
@@ -164,13 +190,19 @@ fn sig1d(max_len: usize) -> impl Strategy<Value = (Vec<f64>, Vec<f64>)> {
         if v.iter().all(|&(_, w)| w == 0) {
             return None;
         }
-        Some((v.iter().map(|&(p, _)| p as f64 * 0.25).collect(), v.iter().map(|&(_, w)| w as f64).collect()))
+        Some((
+            v.iter().map(|&(p, _)| p as f64 * 0.25).collect(),
+            v.iter().map(|&(_, w)| w as f64).collect(),
+        ))
     })
 }
 
 fn sig2d(max_len: usize) -> impl Strategy<Value = (Vec<f64>, Vec<f64>)> {
     prop::collection::vec((-20.0f64..20.0, -20.0f64..20.0, 0.0f64..3.0), 1..max_len).prop_map(|v| {
-        let mut w: Vec<f64> = v.iter().map(|t| if t.2 < 0.5 { 0.0 } else { t.2 }).collect();
+        let mut w: Vec<f64> = v
+            .iter()
+            .map(|t| if t.2 < 0.5 { 0.0 } else { t.2 })
+            .collect();
         if w.iter().all(|&x| x == 0.0) {
             w[0] = 1.0;
         }
@@ -322,7 +354,10 @@ fn degenerate_runs_switch_to_bland_and_finish() {
     let w = vec![1.0; 144];
     let mut s = Solver::new();
     let d = s.emd(&w, &w, pts(&a, &b, 2)).unwrap();
-    let d_bland = Solver::new().bland_only(true).emd(&w, &w, pts(&a, &b, 2)).unwrap();
+    let d_bland = Solver::new()
+        .bland_only(true)
+        .emd(&w, &w, pts(&a, &b, 2))
+        .unwrap();
     assert!((d - d_bland).abs() <= 1e-9 * d);
 }
 
@@ -340,14 +375,29 @@ fn extreme_mass_ratio_keeps_the_tiny_side_fully_matched() {
     // rounding residue of Σa − Σb landed on the real column. Ratios beyond MAX_MASS_RATIO are
     // refused.
     for wb in [1e-3, 5e-3, 1e-2] {
-        let (d, f) = emd_with_flow(&[1.4248115925778961, 510.724784267641], &[wb], pts(&[1.0, 1.0], &[0.0], 1)).unwrap();
+        let (d, f) = emd_with_flow(
+            &[1.4248115925778961, 510.724784267641],
+            &[wb],
+            pts(&[1.0, 1.0], &[0.0], 1),
+        )
+        .unwrap();
         assert_eq!(d, 1.0, "wb = {wb}");
         assert!(f.iter().sum::<f64>() <= wb);
-        let d2 = emd(&[wb], &[1.4248115925778961, 510.724784267641], pts(&[0.0], &[1.0, 1.0], 1)).unwrap();
+        let d2 = emd(
+            &[wb],
+            &[1.4248115925778961, 510.724784267641],
+            pts(&[0.0], &[1.0, 1.0], 1),
+        )
+        .unwrap();
         assert_eq!(d2, 1.0, "swapped, wb = {wb}");
     }
     for wb in [5e-324, 1e-300, 1e-20] {
-        let e = emd(&[1.4248115925778961, 510.724784267641], &[wb], pts(&[1.0, 1.0], &[0.0], 1)).unwrap_err();
+        let e = emd(
+            &[1.4248115925778961, 510.724784267641],
+            &[wb],
+            pts(&[1.0, 1.0], &[0.0], 1),
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("differ by more than"), "{e}");
     }
     // Large entries on the big side with a moderate ratio of the sums stay exact.
@@ -415,14 +465,24 @@ proptest! {
 
 fn lattice2d(max_side: usize) -> impl Strategy<Value = (Vec<f64>, Vec<f64>)> {
     // Integer lattice points with small integer weights: many equal costs and degenerate pivots.
-    (1..=max_side, 1..=max_side, prop::collection::vec(0u32..3, 1..64)).prop_map(|(w, h, ws)| {
-        let k = ws.len().min(w * h);
-        let mut wt: Vec<f64> = ws[..k].iter().map(|&x| x as f64).collect();
-        if wt.iter().all(|&x| x == 0.0) {
-            wt[0] = 1.0;
-        }
-        ((0..k).flat_map(|t| [(t % w) as f64, (t / w) as f64]).collect(), wt)
-    })
+    (
+        1..=max_side,
+        1..=max_side,
+        prop::collection::vec(0u32..3, 1..64),
+    )
+        .prop_map(|(w, h, ws)| {
+            let k = ws.len().min(w * h);
+            let mut wt: Vec<f64> = ws[..k].iter().map(|&x| x as f64).collect();
+            if wt.iter().all(|&x| x == 0.0) {
+                wt[0] = 1.0;
+            }
+            (
+                (0..k)
+                    .flat_map(|t| [(t % w) as f64, (t / w) as f64])
+                    .collect(),
+                wt,
+            )
+        })
 }
 
 proptest! {
@@ -458,12 +518,24 @@ fn column_locators_agree() {
         for t in 0..n {
             let target = row[t] - sub[t];
             let want = (0..n).position(|j| row[j] - sub[j] == target).unwrap();
-            assert_eq!(first_equal::<4>(&row, &sub, target, NONE), want, "n={n} t={t}");
-            assert_eq!(first_equal::<8>(&row, &sub, target, NONE), want, "n={n} t={t}");
+            assert_eq!(
+                first_equal::<4>(&row, &sub, target, NONE),
+                want,
+                "n={n} t={t}"
+            );
+            assert_eq!(
+                first_equal::<8>(&row, &sub, target, NONE),
+                want,
+                "n={n} t={t}"
+            );
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the CPU has AVX-512F (checked above).
-                assert_eq!(unsafe { first_equal_avx512(&row, &sub, target, NONE) }, want, "n={n} t={t}");
+                assert_eq!(
+                    unsafe { first_equal_avx512(&row, &sub, target, NONE) },
+                    want,
+                    "n={n} t={t}"
+                );
             }
         }
         assert_eq!(first_equal::<4>(&row, &sub, -1e9, 77), 77);
