@@ -704,6 +704,8 @@ fn accumulate_rows_generic(rows: &mut [&mut [f32]]) {
 /// Each row is one [`BlockKernel::row`] call: all six scales per block of [`LANES`] pixels, so
 /// the on/off sums and the running maxima stay in vector registers.
 #[inline(always)]
+// The band's geometry, its buffers and the scale tables: bundling them in a struct would only
+// rename the same arguments in the hottest call of the kernel.
 #[allow(clippy::too_many_arguments)]
 fn scales_band_generic<K: BlockKernel>(
     gray: &[u8],
@@ -846,7 +848,9 @@ const LANES: usize = 16;
 /// a = +0 gives +0; a = −0 gives +0 too, not −0, which cannot matter here: stage 4's numerator
 /// S − c is never −0 (x − x is +0), and c − (±0) is the same. (Checked on every b < 225² by
 /// `exact_quotient_equals_division`.)
-#[cfg_attr(not(test), allow(dead_code))]
+// The scalar model of the FMA division the vector kernels do inline; only the test that
+// checks it against division on every denominator calls it.
+#[cfg(test)]
 #[inline(always)]
 fn exact_quotient_f32(a: f32, b: f32, y: f32) -> f32 {
     let q0 = a * y;
@@ -1528,7 +1532,7 @@ mod dispatch {
                 }
 
                 #[target_feature(enable = $features)]
-                #[allow(clippy::too_many_arguments)]
+                #[allow(clippy::too_many_arguments)] // forwards scales_band_generic's arguments
                 pub(in super::super) fn scales_band(
                     gray: &[u8],
                     integral: &[f32],
@@ -1596,7 +1600,7 @@ mod dispatch {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)] // scales_band_generic's arguments plus the ISA
     pub(super) fn scales_band(
         isa: Isa,
         gray: &[u8],
