@@ -3,8 +3,8 @@
 //! Input arrays: float64 numpy arrays are used in place (no copy when C-contiguous; strided views
 //! are copied once). float16/float32 and integer arrays, and Python sequences, are converted to
 //! float64 explicitly; bool, complex, object and string dtypes are rejected with `TypeError`.
-//! All numeric work runs with the GIL released; a Rust panic (a bug) is turned into `RuntimeError`
-//! instead of reaching Python.
+//! All numeric work runs with the GIL released; a Rust panic (a bug) is turned into
+//! `KernelPanicError` instead of reaching Python.
 
 use emd_core::divergence;
 use emd_core::emd::{Exact1d, Ground, Solver};
@@ -100,7 +100,7 @@ fn to_f64<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr<'py>> {
     }
 }
 
-/// Run `f` without the GIL, mapping core errors to Python and a panic to `RuntimeError`.
+/// Run `f` without the GIL, mapping core errors to Python and a panic to `KernelPanicError`.
 fn run<T: Send, F: Send + FnOnce() -> emd_core::Result<T>>(py: Python<'_>, f: F) -> PyResult<T> {
     py.detach(|| no_panic("the EMD kernel", f))?.map_err(to_py)
 }
@@ -190,7 +190,8 @@ fn signature<'py>(
 /// ignored. With ``return_flow=True`` returns ``(distance, flow)`` where flow is (m, n) in the
 /// original indexing. Raises ValueError for bad shapes, NaN/inf, negative weights, all-zero
 /// signatures or total masses differing by more than a factor 1e6 (not resolvable in float64),
-/// TypeError for unsupported dtypes, RuntimeError if optimality could not be proven.
+/// TypeError for unsupported dtypes, NotOptimalError (a RuntimeError) if optimality could not
+/// be proven.
 #[pyfunction]
 #[pyo3(signature = (pos_a, w_a, pos_b, w_b, *, cost = None, return_flow = false))]
 fn emd<'py>(

@@ -1,7 +1,8 @@
 //! `gazeintent._core`: the thin pyo3 binding over `emd_core`.
 //!
 //! Only conversion lives here: numpy views in, the GIL released around the kernels,
-//! `CoreError` mapped to Python exceptions by [`errors::to_py`].
+//! `CoreError` mapped to Python exceptions by [`errors::to_py`] (`ValueError`, or the module's
+//! own `NotOptimalError`; a caught panic is `KernelPanicError`).
 
 use pyo3::prelude::*;
 
@@ -12,6 +13,7 @@ mod saliency;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
     saliency::register(m)?;
     emd::register(m)?;
     Ok(())

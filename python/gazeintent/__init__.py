@@ -2,12 +2,17 @@
 
 The numeric kernels (VSF saliency, hypothetic-gaze sampling, signatures, transportation-simplex
 EMD, KL / Bhattacharyya, 1-NN with null rejection) are Rust, in ``gazeintent._core``; they are
-re-exported here. The Python layer holds I/O, state machines, orchestration and the CLI.
+re-exported here, with the two exceptions they raise besides ``ValueError``/``TypeError``:
+``NotOptimalError`` (the EMD solver could not prove optimality) and ``KernelPanicError`` (a bug
+in the extension), both subclasses of ``RuntimeError``. The Python layer holds I/O, state
+machines, orchestration and the CLI.
 """
 
 from __future__ import annotations
 
 from gazeintent._core import (  # the kernel API, documented in _core.pyi
+    KernelPanicError,
+    NotOptimalError,
     __version__,
     bhattacharyya,
     emd,
@@ -48,6 +53,9 @@ __all__ = [
     "kl_divergence",
     "bhattacharyya",
     "nearest",
+    # the kernels' own exceptions (both RuntimeError subclasses)
+    "NotOptimalError",
+    "KernelPanicError",
     # the Python layer
     "GazeEMD",
     "GazeEMDConfig",

@@ -8,6 +8,14 @@ import numpy.typing as npt
 
 __version__: str
 
+class NotOptimalError(RuntimeError):
+    """The EMD solver could not prove that its flow is optimal (its iteration cap was reached or
+    its basis became inconsistent); no distance is returned rather than a possibly wrong one."""
+
+class KernelPanicError(RuntimeError):
+    """A Rust kernel panicked: a bug in gazeintent's extension, not a problem with the input. The
+    message names the kernel and the panic's text; please report it."""
+
 # ---------------------------------------------------------------- saliency and sampling
 # (saliency_vsf, sample_hypothetic_gaze)
 

@@ -1,5 +1,6 @@
 //! Typed errors of the core. The binding layer maps `InvalidArgument` to `ValueError`
-//! and `NotOptimal` to `RuntimeError`; nothing here knows about Python.
+//! and `NotOptimal` to its own `NotOptimalError` (a `RuntimeError`); nothing here knows about
+//! Python.
 
 use std::fmt;
 
