@@ -128,9 +128,6 @@ fn pos_dim(pos: &Arr<'_>, pname: &str, n: usize, wname: &str) -> PyResult<usize>
     Ok(if pos.ndim() == 1 { 1 } else { pos.shape[1] })
 }
 
-/// signature(values, bin_width, origin=0.0, *, normalize=False)
-/// --
-///
 /// Signature (non-empty bins as (position, weight)) of 1-D values or 2-D points.
 ///
 /// values: shape (n,) → histogram with bins ``[origin + i·w, origin + (i+1)·w)``; returns
@@ -178,9 +175,6 @@ fn signature<'py>(
     Ok((pos, PyArray1::from_vec(py, out.weights)))
 }
 
-/// emd(pos_a, w_a, pos_b, w_b, *, cost=None, return_flow=False)
-/// --
-///
 /// Earth Mover's Distance by the transportation simplex (exact LP optimum, float64).
 ///
 /// pos_a (m,) or (m, d), w_a (m,); pos_b (n,) or (n, d), w_b (n,). The ground distance is
@@ -280,14 +274,12 @@ fn emd<'py>(
     }
 }
 
-/// emd_1d(pos_a, w_a, pos_b, w_b)
-/// --
-///
 /// Exact 1-D EMD of equal-mass signatures: ∫|F_a − F_b| dx / mass (L1 distance between the
 /// cumulative weights), O((m+n) log(m+n)). pos_a (m,), w_a (m,), pos_b (n,), w_b (n,); positions
 /// need not be sorted. Masses must agree to a relative 1e-9, else ValueError (use ``emd`` for
 /// partial matching). Equals ``emd`` on the same input.
 #[pyfunction]
+#[pyo3(signature = (pos_a, w_a, pos_b, w_b))]
 fn emd_1d<'py>(
     py: Python<'py>,
     pos_a: &Bound<'py, PyAny>,
@@ -376,15 +368,13 @@ fn pair_error(k: usize) -> impl Fn(emd_core::CoreError) -> emd_core::CoreError {
     }
 }
 
-/// emd_batch(pos_a, w_a, pos_b, w_b)
-/// --
-///
 /// Transportation-simplex EMD of N pairs in one call (one reused workspace, GIL released).
 ///
 /// pos_a (N, m) or (N, m, d), w_a (N, m); pos_b (N, n) or (N, n, d), w_b (N, n). Zero weights pad
 /// unused slots. Same semantics as ``emd`` per pair (always the simplex, also for 1-D equal masses;
 /// see ``emd_1d_batch`` for the closed form). Returns (N,) float64.
 #[pyfunction]
+#[pyo3(signature = (pos_a, w_a, pos_b, w_b))]
 fn emd_batch<'py>(
     py: Python<'py>,
     pos_a: &Bound<'py, PyAny>,
@@ -419,12 +409,10 @@ fn emd_batch<'py>(
     Ok(PyArray1::from_vec(py, out))
 }
 
-/// emd_1d_batch(pos_a, w_a, pos_b, w_b)
-/// --
-///
 /// Exact 1-D EMD (closed form, see ``emd_1d``) of N equal-mass pairs in one call.
 /// pos_a, w_a (N, m); pos_b, w_b (N, n); zero weights pad. Returns (N,) float64.
 #[pyfunction]
+#[pyo3(signature = (pos_a, w_a, pos_b, w_b))]
 fn emd_1d_batch<'py>(
     py: Python<'py>,
     pos_a: &Bound<'py, PyAny>,
@@ -467,13 +455,11 @@ fn hist_pair<'py>(p: &Bound<'py, PyAny>, q: &Bound<'py, PyAny>) -> PyResult<(Arr
     Ok((a, b))
 }
 
-/// kl_divergence(p, q)
-/// --
-///
 /// KL(p ‖ q) of two aligned histograms (any equal shape, flattened), exactly as
 /// ``cv2.compareHist(p, q, cv2.HISTCMP_KL_DIV)``: Σ p·ln(p/q), bins with p ≈ 0 (≤ DBL_EPSILON)
 /// skipped, q ≈ 0 replaced by 1e-10. Computed in float64. Bins must be finite and >= 0.
 #[pyfunction]
+#[pyo3(signature = (p, q))]
 fn kl_divergence<'py>(
     py: Python<'py>,
     p: &Bound<'py, PyAny>,
@@ -484,13 +470,11 @@ fn kl_divergence<'py>(
     run(py, || divergence::kl_divergence(x, y))
 }
 
-/// bhattacharyya(p, q)
-/// --
-///
 /// Bhattacharyya (Hellinger) distance of two aligned histograms, exactly as
 /// ``cv2.compareHist(p, q, cv2.HISTCMP_BHATTACHARYYA)``: sqrt(max(1 − Σ√(pq)/√(ΣpΣq), 0)),
 /// in float64. Bins must be finite and >= 0.
 #[pyfunction]
+#[pyo3(signature = (p, q))]
 fn bhattacharyya<'py>(
     py: Python<'py>,
     p: &Bound<'py, PyAny>,
@@ -529,9 +513,6 @@ fn candidates<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Vec<Arr<'py>
         .collect())
 }
 
-/// nearest(query_pos, query_w, cand_pos, cand_w, threshold, *, measure="emd")
-/// --
-///
 /// 1-nearest-neighbour with null rejection. Returns ``(index or None, distances (N,))``.
 ///
 /// The candidate with the smallest distance wins (ties → lowest index) unless that distance is

@@ -110,6 +110,9 @@ fn ndarray_arg<'py>(
 ///
 /// The GIL is released while the map is computed.
 #[pyfunction]
+// `threads` is taken as any object so that bools, floats and out-of-range ints get the same
+// TypeError/ValueError as the other integer arguments; its Python default is 1, which the
+// text signature states (pyo3 would show the Rust-side None).
 #[pyo3(signature = (image, threads = None), text_signature = "(image, threads=1)")]
 fn saliency_vsf<'py>(
     py: Python<'py>,
@@ -230,6 +233,7 @@ fn saliency_vsf<'py>(
 ///
 /// The GIL is released while the points are drawn.
 #[pyfunction]
+#[pyo3(signature = (saliency, l, k, seed))]
 fn sample_hypothetic_gaze<'py>(
     py: Python<'py>,
     saliency: &Bound<'py, PyAny>,
