@@ -1,6 +1,6 @@
 //! Fixed-work loop for instruction-count profiling (`perf stat`, callgrind) of the EMD solver:
-//! `cargo run --release -p emd_core --example solve_loop -- 2d 64 500 [vogel]` (kind, size,
-//! repeats, initial basis: vogel or row, default auto). `PAIRS=200` in the environment solves that many distinct pairs per
+//! `cargo run --release -p emd_core --example solve_loop -- 2d 64 500 [row]` (kind, size,
+//! repeats, initial basis: row, default auto). `PAIRS=200` in the environment solves that many distinct pairs per
 //! repeat instead of 20 (as many as `benches/compare_emd.py`).
 
 use emd_core::emd::{Ground, InitialBasis, Solver};
@@ -42,7 +42,6 @@ fn main() {
         })
         .collect();
     let basis = match args.get(4).map(String::as_str) {
-        Some("vogel") => InitialBasis::Vogel,
         Some("row") => InitialBasis::RowMinimum,
         _ => InitialBasis::Auto,
     };

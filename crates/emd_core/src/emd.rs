@@ -15,9 +15,9 @@
 //! potentials follow along the staircase without building the tree; release builds skip even the
 //! cost matrix and the optimality test there, [`Solver::verify_optimality`] forces both), and
 //! otherwise the modified row-minimum rule (rows round-robin, one allocation per visit) for equal
-//! masses, the plain row-minimum rule when a dummy line takes the excess (Vogel's approximation is
-//! available via [`InitialBasis::Vogel`]; it saves pivots but costs more than it saves on the
-//! signatures measured). Each basis is a spanning
+//! masses, the plain row-minimum rule when a dummy line takes the excess (Vogel's approximation
+//! was measured too: it saves pivots but costs more than it saves on the signatures measured, so
+//! it is not offered; see docs/benchmarks.md). Each basis is a spanning
 //! tree on the m+n row/column nodes with exactly m+n−1 basic cells (degenerate zero-flow cells are
 //! kept), stored network-simplex style: parent and parent cell, a cyclic preorder thread, subtree
 //! sizes and the last node of each subtree. The cycle of an entering cell is found by climbing
@@ -124,7 +124,7 @@ pub fn check_positions(arg: &'static str, p: &[f64], n: usize, dim: usize) -> Re
 /// Rule for the initial basic feasible solution of the non-1-D (or unequal-mass) case.
 ///
 /// Measured on random 2-D signatures (see docs/benchmarks.md): Vogel's approximation needs the
-/// fewest pivots but costs far more than it saves; the modified row minimum needs ~10 % fewer
+/// fewest pivots but costs far more than it saves (so it is not one of the rules); the modified row minimum needs ~10 % fewer
 /// pivots than the plain row rule for the same setup work (64 points: 193 vs 215 pivots, −11 %
 /// wall time), so `Auto` uses it wherever no dummy line balances the masses.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -138,8 +138,6 @@ pub enum InitialBasis {
     /// Rows visited round-robin, each visit serving one allocation at the row's cheapest active
     /// column (the row minimum for unequal masses, whose dummy line must be served last).
     ModifiedRowMinimum,
-    /// Vogel's approximation (largest regret first), penalties kept incrementally.
-    Vogel,
 }
 
 /// Reusable workspace of the transportation simplex.
@@ -185,17 +183,9 @@ pub struct Solver {
     stack: Vec<usize>,
     path_a: Vec<usize>,
     path_b: Vec<usize>,
-    // Vogel bookkeeping.
+    // Row-minimum bookkeeping: the rows still to serve, and 0 / −∞ per active / retired column.
     row_on: Vec<bool>,
-    col_on: Vec<bool>,
     col_mask: Vec<f64>,
-    rb1: Vec<usize>,
-    rb2: Vec<usize>,
-    cb1: Vec<usize>,
-    cb2: Vec<usize>,
-    rpen: Vec<f64>,
-    cpen: Vec<f64>,
-    cost_t: Vec<f64>,
     price_row: usize,
     // Pricing kernel of the current solve, and a test-only override of the detected one.
     isa: Isa,
@@ -581,7 +571,6 @@ impl Solver {
             self.init_northwest();
         } else {
             match self.initial_basis {
-                InitialBasis::Vogel => self.init_vogel(),
                 InitialBasis::RowMinimum => self.init_row_minimum(false),
                 InitialBasis::Auto | InitialBasis::ModifiedRowMinimum => {
                     self.init_row_minimum(!self.dummy_row && !self.dummy_col)
@@ -853,134 +842,6 @@ impl Solver {
                 }
                 if last {
                     return;
-                }
-            }
-        }
-    }
-
-    fn rescan_row(&mut self, i: usize) {
-        let n = self.n;
-        let row = &self.cost[i * n..(i + 1) * n];
-        let (mut b1, mut b2) = (NONE, NONE);
-        let (mut c1, mut c2) = (f64::INFINITY, f64::INFINITY);
-        for (j, &c) in row.iter().enumerate() {
-            if !self.col_on[j] {
-                continue;
-            }
-            if c < c1 {
-                b2 = b1;
-                c2 = c1;
-                b1 = j;
-                c1 = c;
-            } else if c < c2 || b2 == NONE {
-                b2 = j;
-                c2 = c;
-            }
-        }
-        self.rb1[i] = b1;
-        self.rb2[i] = b2;
-        self.rpen[i] = if b2 == NONE { c1 } else { c2 - c1 };
-    }
-
-    fn rescan_col(&mut self, j: usize) {
-        let m = self.m;
-        // Column scans read the transposed copy: contiguous instead of stride-n.
-        let col = &self.cost_t[j * m..(j + 1) * m];
-        let (mut b1, mut b2) = (NONE, NONE);
-        let (mut c1, mut c2) = (f64::INFINITY, f64::INFINITY);
-        for (i, &c) in col.iter().enumerate() {
-            if !self.row_on[i] {
-                continue;
-            }
-            if c < c1 {
-                b2 = b1;
-                c2 = c1;
-                b1 = i;
-                c1 = c;
-            } else if c < c2 || b2 == NONE {
-                b2 = i;
-                c2 = c;
-            }
-        }
-        self.cb1[j] = b1;
-        self.cb2[j] = b2;
-        self.cpen[j] = if b2 == NONE { c1 } else { c2 - c1 };
-    }
-
-    /// Vogel's approximation: repeatedly serve the line with the largest regret (difference of its
-    /// two cheapest active cells) at its cheapest cell. Each row/column keeps its two cheapest
-    /// active partners and is rescanned only when one of them is retired.
-    fn init_vogel(&mut self) {
-        self.clear_basis();
-        let (m, n) = (self.m, self.n);
-        self.row_on.clear();
-        self.row_on.resize(m, true);
-        self.col_on.clear();
-        self.col_on.resize(n, true);
-        self.rb1.resize(m, NONE);
-        self.rb2.resize(m, NONE);
-        self.cb1.resize(n, NONE);
-        self.cb2.resize(n, NONE);
-        self.rpen.resize(m, 0.0);
-        self.cpen.resize(n, 0.0);
-        self.cost_t.clear();
-        self.cost_t.resize(m * n, 0.0);
-        for i in 0..m {
-            for j in 0..n {
-                self.cost_t[j * m + i] = self.cost[i * n + j];
-            }
-        }
-        for i in 0..m {
-            self.rescan_row(i);
-        }
-        for j in 0..n {
-            self.rescan_col(j);
-        }
-        let (mut rows_left, mut cols_left) = (m, n);
-        while rows_left > 0 && cols_left > 0 {
-            // Line of largest penalty (retired lines hold -inf).
-            let mut best = f64::NEG_INFINITY;
-            let (mut bi, mut bj) = (NONE, NONE);
-            for (i, &p) in self.rpen[..m].iter().enumerate() {
-                if p > best {
-                    best = p;
-                    bi = i;
-                }
-            }
-            let mut col_wins = false;
-            for (j, &p) in self.cpen[..n].iter().enumerate() {
-                if p > best {
-                    best = p;
-                    bj = j;
-                    col_wins = true;
-                }
-            }
-            if col_wins {
-                bi = self.cb1[bj];
-            } else {
-                bj = self.rb1[bi];
-            }
-            let last = rows_left == 1 && cols_left == 1;
-            if self.allocate(bi, bj, rows_left, cols_left) {
-                self.row_on[bi] = false;
-                self.rpen[bi] = f64::NEG_INFINITY;
-                rows_left -= 1;
-                if last {
-                    break;
-                }
-                for j in 0..n {
-                    if self.col_on[j] && (self.cb1[j] == bi || self.cb2[j] == bi) {
-                        self.rescan_col(j);
-                    }
-                }
-            } else {
-                self.col_on[bj] = false;
-                self.cpen[bj] = f64::NEG_INFINITY;
-                cols_left -= 1;
-                for i in 0..m {
-                    if self.row_on[i] && (self.rb1[i] == bj || self.rb2[i] == bj) {
-                        self.rescan_row(i);
-                    }
                 }
             }
         }

@@ -242,7 +242,8 @@ proptest! {
 
     #[test]
     fn simplex_equals_closed_form_1d_via_cost_matrix((pa, wa) in sig1d(30), (pb, wb) in sig1d(30)) {
-        // A cost matrix hides the 1-D structure: the solver starts from Vogel's basis and pivots.
+        // A cost matrix hides the 1-D structure: the solver starts from the modified row-minimum
+        // basis and pivots.
         let wb = rescale(&wb, wa.iter().sum());
         let c: Vec<f64> = pa.iter().flat_map(|&x| pb.iter().map(move |&y| (x - y).abs())).collect();
         let d = emd(&wa, &wb, Ground::Cost(&c)).unwrap();
@@ -303,9 +304,6 @@ proptest! {
     #[test]
     fn initial_basis_rules_agree((pa, wa) in sig2d(40), (pb, wb) in sig2d(40)) {
         let g = pts(&pa, &pb, 2);
-        let d_row = Solver::with_initial_basis(InitialBasis::RowMinimum).emd(&wa, &wb, g).unwrap();
-        let d_vogel = Solver::with_initial_basis(InitialBasis::Vogel).emd(&wa, &wb, g).unwrap();
-        prop_assert!((d_row - d_vogel).abs() <= 1e-9 * d_row.max(1e-3), "{} vs {}", d_row, d_vogel);
         // The modified row minimum, with the tree checked after every pivot, balanced and not
         // (unequal masses fall back to the plain rule).
         for k in [1.0, 1.7] {
