@@ -1,4 +1,4 @@
-//! Python binding of signatures, EMD, divergences and the 1-NN classifier.
+//! Python binding of signatures, EMD and the histogram divergences.
 //!
 //! Input arrays: float64 numpy arrays are used in place (no copy when C-contiguous; strided views
 //! are copied once). float16/float32 and integer arrays, and Python sequences, are converted to
@@ -8,13 +8,12 @@
 
 use emd_core::divergence;
 use emd_core::emd::{Exact1d, Ground, Solver};
-use emd_core::nn::{Classifier, Measure, SigRef};
 use emd_core::signature as sig;
 use numpy::prelude::*;
 use numpy::{PyArray1, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyList, PyTuple};
+use pyo3::types::PyTuple;
 
 use crate::errors::{no_panic, to_py};
 
@@ -485,112 +484,6 @@ fn bhattacharyya<'py>(
     run(py, || divergence::bhattacharyya(x, y))
 }
 
-/// Candidates given as a list/tuple of arrays or as one padded array (first axis = candidate).
-fn candidates<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Vec<Arr<'py>>> {
-    if obj.cast::<PyList>().is_ok() || obj.cast::<PyTuple>().is_ok() {
-        let mut out = Vec::new();
-        for (k, item) in obj.try_iter()?.enumerate() {
-            out.push(to_f64(&item?, &format!("{name}[{k}]"))?);
-        }
-        return Ok(out);
-    }
-    let a = to_f64(obj, name)?;
-    if a.ndim() < 2 {
-        return Err(PyValueError::new_err(format!(
-            "{name}: expected a list of arrays or an array of ndim >= 2, got shape {:?}",
-            a.shape
-        )));
-    }
-    let (nc, rest) = (a.shape[0], a.shape[1..].to_vec());
-    let sz: usize = rest.iter().product();
-    let d = a.data();
-    Ok((0..nc)
-        .map(|k| Arr {
-            ro: None,
-            owned: d[k * sz..(k + 1) * sz].to_vec(),
-            shape: rest.clone(),
-        })
-        .collect())
-}
-
-/// 1-nearest-neighbour with null rejection. Returns ``(index or None, distances (N,))``.
-///
-/// The candidate with the smallest distance wins (ties → lowest index) unless that distance is
-/// greater than ``threshold`` → None (equal to the threshold is accepted; ``float('inf')``
-/// disables rejection; no candidates → None). cand_pos/cand_w: lists of arrays or padded arrays
-/// (N, n[, d]) / (N, n) with zero weights as padding.
-/// measure="emd": 1-D equal-mass pairs use the exact closed form, all others the transportation
-/// simplex (partial matching); "kl" / "bhattacharyya": the weights are aligned histograms
-/// (positions ignored, may be None) compared as cv2.compareHist(query, candidate).
-#[pyfunction]
-#[pyo3(signature = (query_pos, query_w, cand_pos, cand_w, threshold, *, measure = "emd"))]
-fn nearest<'py>(
-    py: Python<'py>,
-    query_pos: &Bound<'py, PyAny>,
-    query_w: &Bound<'py, PyAny>,
-    cand_pos: &Bound<'py, PyAny>,
-    cand_w: &Bound<'py, PyAny>,
-    threshold: f64,
-    measure: &str,
-) -> PyResult<(Option<usize>, Bound<'py, PyArray1<f64>>)> {
-    let measure = Measure::parse(measure).map_err(to_py)?;
-    let qw = to_f64(query_w, "query_w")?;
-    need_ndim(&qw, "query_w", &[1])?;
-    let cw = candidates(cand_w, "cand_w")?;
-    for (k, w) in cw.iter().enumerate() {
-        need_ndim(w, &format!("cand_w[{k}]"), &[1])?;
-    }
-    let use_pos = measure == Measure::Emd;
-    let (qp, cp) = if use_pos {
-        let qp = to_f64(query_pos, "query_pos")?;
-        let cp = candidates(cand_pos, "cand_pos")?;
-        if cp.len() != cw.len() {
-            return Err(PyValueError::new_err(format!(
-                "cand_pos: {} candidates but cand_w has {}",
-                cp.len(),
-                cw.len()
-            )));
-        }
-        (Some(qp), cp)
-    } else {
-        (None, Vec::new())
-    };
-    let qdim = match &qp {
-        Some(p) => pos_dim(p, "query_pos", qw.shape[0], "query_w")?,
-        None => 1,
-    };
-    let mut dims = Vec::with_capacity(cw.len());
-    for (k, w) in cw.iter().enumerate() {
-        dims.push(match cp.get(k) {
-            Some(p) => pos_dim(
-                p,
-                &format!("cand_pos[{k}]"),
-                w.shape[0],
-                &format!("cand_w[{k}]"),
-            )?,
-            None => 1,
-        });
-    }
-    let query = SigRef {
-        positions: qp.as_ref().map_or(&[][..], |p| p.data()),
-        weights: qw.data(),
-        dim: qdim,
-    };
-    let cands: Vec<SigRef<'_>> = cw
-        .iter()
-        .enumerate()
-        .map(|(k, w)| SigRef {
-            positions: cp.get(k).map_or(&[][..], |p| p.data()),
-            weights: w.data(),
-            dim: dims[k],
-        })
-        .collect();
-    let r = run(py, || {
-        Classifier::new().nearest(query, &cands, threshold, measure)
-    })?;
-    Ok((r.index, PyArray1::from_vec(py, r.distances)))
-}
-
 /// Add the EMD functions to the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(signature, m)?)?;
@@ -600,6 +493,5 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(emd_1d_batch, m)?)?;
     m.add_function(wrap_pyfunction!(kl_divergence, m)?)?;
     m.add_function(wrap_pyfunction!(bhattacharyya, m)?)?;
-    m.add_function(wrap_pyfunction!(nearest, m)?)?;
     Ok(())
 }

@@ -30,7 +30,6 @@ KERNEL_NAMES = (
     "emd_1d_batch",
     "kl_divergence",
     "bhattacharyya",
-    "nearest",
 )
 
 __all__ = [*KERNEL_NAMES, "install_if_missing", "KERNEL_NAMES"]
@@ -162,17 +161,6 @@ def bhattacharyya(p: np.ndarray, q: np.ndarray) -> float:
     return float(
         cv2.compareHist(np.asarray(p, np.float32), np.asarray(q, np.float32), cv2.HISTCMP_BHATTACHARYYA)
     )
-
-
-def nearest(
-    query_pos: np.ndarray, query_w: np.ndarray, cand_pos: list[np.ndarray], cand_w: list[np.ndarray], threshold: float
-) -> tuple[int | None, np.ndarray]:
-    """1-NN by EMD with null rejection (distance > threshold → None)."""
-    d = np.array([emd(query_pos, query_w, p, w) for p, w in zip(cand_pos, cand_w)])
-    if d.size == 0:
-        return None, d
-    i = int(np.argmin(d))
-    return (i if d[i] <= threshold else None), d
 
 
 def install_if_missing() -> list[str]:

@@ -57,13 +57,6 @@ def test_hist_and_signature_garbage(p: Any, q: Any, w: float) -> None:
 
 
 @_cfg
-@given(_anything, _anything, st.lists(_floats, max_size=3), st.lists(_floats, max_size=3),
-       st.floats(allow_nan=True), st.sampled_from(["emd", "kl", "bhattacharyya", "x"]))
-def test_nearest_garbage(q: Any, qw: Any, cp: list[Any], cw: list[Any], t: float, measure: str) -> None:
-    _only_value_or_type_error(gi.nearest, q, qw, cp, cw, t, measure=measure)
-
-
-@_cfg
 @given(hnp.arrays(np.float64, st.integers(1, 12), elements=st.floats(-1e6, 1e6)),
        hnp.arrays(np.float64, st.integers(1, 12), elements=st.floats(0, 1e3)),
        hnp.arrays(np.float64, st.integers(1, 12), elements=st.floats(-1e6, 1e6)),

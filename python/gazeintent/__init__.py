@@ -1,7 +1,7 @@
 """gazeintent: which object is a person wearing eye-tracking glasses looking at?
 
 The numeric kernels (VSF saliency, hypothetic-gaze sampling, signatures, transportation-simplex
-EMD, KL / Bhattacharyya, 1-NN with null rejection) are Rust, in ``gazeintent._core``; they are
+EMD, KL / Bhattacharyya) are Rust, in ``gazeintent._core``; they are
 re-exported here, with the two exceptions they raise besides ``ValueError``/``TypeError``:
 ``NotOptimalError`` (the EMD solver could not prove optimality) and ``KernelPanicError`` (a bug
 in the extension), both subclasses of ``RuntimeError``. The Python layer holds I/O, state
@@ -20,7 +20,6 @@ from gazeintent._core import (  # the kernel API, documented in _core.pyi
     emd_1d_batch,
     emd_batch,
     kl_divergence,
-    nearest,
     sample_hypothetic_gaze,
     saliency_vsf,
     signature,
@@ -52,7 +51,6 @@ __all__ = [
     "emd_1d_batch",
     "kl_divergence",
     "bhattacharyya",
-    "nearest",
     # the kernels' own exceptions (both RuntimeError subclasses)
     "NotOptimalError",
     "KernelPanicError",

@@ -1,6 +1,5 @@
 """Type stubs of the Rust extension module ``gazeintent._core``."""
 
-from collections.abc import Sequence
 from typing import Literal, overload
 
 import numpy as np
@@ -74,7 +73,7 @@ def sample_hypothetic_gaze(
     The GIL is released while the points are drawn.
     """
 
-# ---------------------------------------------------------------- signatures, EMD, divergences, 1-NN
+# ---------------------------------------------------------------- signatures, EMD, divergences
 
 _F = npt.NDArray[np.float64]
 _ArrayIn = npt.ArrayLike
@@ -129,19 +128,3 @@ def kl_divergence(p: _ArrayIn, q: _ArrayIn) -> float:
 
 def bhattacharyya(p: _ArrayIn, q: _ArrayIn) -> float:
     """Bhattacharyya (Hellinger) distance as cv2.compareHist(p, q, HISTCMP_BHATTACHARYYA)."""
-
-def nearest(
-    query_pos: _ArrayIn | None,
-    query_w: _ArrayIn,
-    cand_pos: Sequence[_ArrayIn] | _ArrayIn | None,
-    cand_w: Sequence[_ArrayIn] | _ArrayIn,
-    threshold: float,
-    *,
-    measure: Literal["emd", "kl", "bhattacharyya"] = "emd",
-) -> tuple[int | None, _F]:
-    """1-NN with null rejection: (index of the nearest candidate, or None if its distance is
-    greater than ``threshold`` (equal is accepted), distances (N,)). Ties → lowest index.
-
-    measure="emd": exact 1-D form for 1-D equal masses, simplex otherwise; "kl"/"bhattacharyya":
-    weights are aligned histograms (positions ignored, may be None)."""
-

@@ -291,6 +291,9 @@ class GazeEMD:
             hyps = [self.cache.get(tid, det, frame) for tid, det in zip(self._ids, self._detections)]
             self._hyps = hyps
         dist = self._distances(hyps)
+        # 1-NN with null rejection. Not a kernel: the window is re-expressed around each object
+        # (its own centre and scale), so this is N query/candidate pairs already reduced to N
+        # distances by one batch call, not one query against N candidates.
         i = int(np.argmin(dist))
         target = self._ids[i] if dist[i] <= self.config.threshold else None
         return Decision(

@@ -6,7 +6,6 @@
 pub mod divergence;
 pub mod emd;
 pub mod error;
-pub mod nn;
 pub mod saliency;
 pub mod sampling;
 pub mod signature;
