@@ -1,8 +1,9 @@
 //! Python binding of signatures, EMD and the histogram divergences.
 //!
-//! Input arrays: float64 numpy arrays are used in place (no copy when C-contiguous; strided views
-//! are copied once). float16/float32 and integer arrays, and Python sequences, are converted to
-//! float64 explicitly; bool, complex, object and string dtypes are rejected with `TypeError`.
+//! Inputs are float64, converted by the rule of [`crate::arrays`]: aligned C-contiguous float64
+//! arrays are read in place, other layouts copied once, Python sequences and the dtypes numpy
+//! casts safely to float64 (integers, float16/float32) converted; bool, complex, object and string
+//! dtypes are a `TypeError`.
 //! All numeric work runs with the GIL released; a Rust panic (a bug) is turned into
 //! `KernelPanicError` instead of reaching Python.
 
@@ -10,11 +11,12 @@ use emd_core::divergence;
 use emd_core::emd::{Exact1d, Ground, Solver};
 use emd_core::signature as sig;
 use numpy::prelude::*;
-use numpy::{PyArray1, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use numpy::PyArray1;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
+use crate::arrays::{self, Input, Layout};
 use crate::errors::{no_panic, to_py};
 
 thread_local! {
@@ -22,81 +24,17 @@ thread_local! {
     static SOLVER: std::cell::RefCell<Solver> = std::cell::RefCell::new(Solver::new());
 }
 
-/// A float64 view of an input array: borrowed when contiguous, else an owned row-major copy.
-struct Arr<'py> {
-    ro: Option<PyReadonlyArrayDyn<'py, f64>>,
-    owned: Vec<f64>,
-    shape: Vec<usize>,
-}
+/// A float64 input (see [`crate::arrays`] for the rule).
+type Arr<'py> = Input<'py, f64>;
 
-impl Arr<'_> {
-    fn data(&self) -> &[f64] {
-        match &self.ro {
-            Some(r) => r.as_slice().expect("checked contiguous"),
-            None => &self.owned,
-        }
-    }
-    fn ndim(&self) -> usize {
-        self.shape.len()
-    }
-}
-
-/// Convert `obj` to a float64 array view (see the module documentation for the dtype rules).
+/// `obj` as a float64 input, read in place when it is an aligned C-contiguous float64 array.
 fn to_f64<'py>(obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Arr<'py>> {
-    let py = obj.py();
-    if obj.is_none() {
-        return Err(PyTypeError::new_err(format!(
-            "{name}: expected an array, got None"
-        )));
-    }
-    let arr: Bound<'py, PyAny> = if obj.cast::<PyUntypedArray>().is_ok() {
-        obj.clone()
-    } else {
-        py.import("numpy")?
-            .call_method1("asarray", (obj,))
-            .map_err(|e| {
-                PyTypeError::new_err(format!("{name}: cannot be converted to an array ({e})"))
-            })?
-    };
-    let ua = arr
-        .cast::<PyUntypedArray>()
-        .map_err(|_| PyTypeError::new_err(format!("{name}: expected a numpy array")))?;
-    let dt = ua.dtype();
-    let f64_dt = numpy::dtype::<f64>(py);
-    let arr = if dt.is_equiv_to(&f64_dt) {
-        arr.clone()
-    } else {
-        match dt.kind() {
-            b'f' | b'i' | b'u' => arr.call_method1("astype", (f64_dt,))?,
-            _ => {
-                return Err(PyTypeError::new_err(format!(
-                    "{name}: dtype {} is not supported (pass float64; float32 and integer arrays are converted)",
-                    dt.str()?
-                )))
-            }
-        }
-    };
-    let a = arr
-        .cast::<PyArrayDyn<f64>>()
-        .map_err(|_| PyTypeError::new_err(format!("{name}: expected a float64 array")))?;
-    let ro = a
-        .try_readonly()
-        .map_err(|e| PyValueError::new_err(format!("{name}: cannot be read ({e})")))?;
-    let shape = ro.shape().to_vec();
-    if ro.as_slice().is_ok() {
-        Ok(Arr {
-            ro: Some(ro),
-            owned: Vec::new(),
-            shape,
-        })
-    } else {
-        let owned = ro.as_array().iter().copied().collect();
-        Ok(Arr {
-            ro: None,
-            owned,
-            shape,
-        })
-    }
+    arrays::array(
+        obj,
+        name,
+        Layout::Packed,
+        " (float64; integer and float16/float32 arrays are converted)",
+    )
 }
 
 /// Run `f` without the GIL, mapping core errors to Python and a panic to `KernelPanicError`.

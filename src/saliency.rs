@@ -1,19 +1,18 @@
 //! Python binding of the saliency kernels: `saliency_vsf` and `sample_hypothetic_gaze`.
 //!
-//! Only conversion lives here: the numpy array is checked (type, dtype, ndim, shape), read in
-//! place when its memory layout allows (C-contiguous or a crop of one), the GIL is released
+//! Only conversion lives here: the arrays are converted by the rule of [`crate::arrays`] (the
+//! image: uint8, read in place when C-contiguous or a crop of such an array; the map: float32,
+//! or a dtype numpy casts to it safely), then ndim and shape are checked, the GIL is released
 //! around the kernel, and errors become `TypeError`/`ValueError` naming the argument.
 
 use emd_core::saliency::{saliency_vsf_into, ImageView, VsfOptions};
 use numpy::ndarray::Array2;
-use numpy::{
-    IntoPyArray, PyArray2, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray,
-    PyUntypedArrayMethods,
-};
+use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
 use pyo3::exceptions::{PyOverflowError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyBool;
 
+use crate::arrays::{self, Layout};
 use crate::errors::{no_panic, to_py};
 
 /// Registers `saliency_vsf` and `sample_hypothetic_gaze` on the module.
@@ -58,34 +57,6 @@ fn count_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<usize> {
     usize::try_from(v).map_err(|_| PyValueError::new_err(format!("{name}: {v} is too large")))
 }
 
-/// The argument as a numpy array with the given dtype, or a `TypeError` naming the problem.
-fn ndarray_arg<'py>(
-    obj: &Bound<'py, PyAny>,
-    name: &str,
-    dtype: Bound<'py, numpy::PyArrayDescr>,
-    hint: &str,
-) -> PyResult<Bound<'py, PyUntypedArray>> {
-    let arr = obj.cast::<PyUntypedArray>().map_err(|_| {
-        let ty = obj
-            .get_type()
-            .name()
-            .map(|n| n.to_string())
-            .unwrap_or_else(|_| "?".into());
-        PyTypeError::new_err(format!("{name}: expected a numpy.ndarray, got {ty}"))
-    })?;
-    let got = arr.dtype();
-    if !got.is_equiv_to(&dtype) {
-        let got = got
-            .str()
-            .map(|s| s.to_string())
-            .unwrap_or_else(|_| "?".into());
-        return Err(PyTypeError::new_err(format!(
-            "{name}: dtype must be {hint}, got {got}"
-        )));
-    }
-    Ok(arr.clone())
-}
-
 /// VSF saliency map of an 8-bit image, bit-identical to OpenCV.
 ///
 /// Montabone & Soto's fine-grained (VSF) centre-surround saliency on an integral image, equal
@@ -105,7 +76,8 @@ fn ndarray_arg<'py>(
 ///     OpenCV divides 0 by 0) gives all zeros, as OpenCV's x86 build does.
 ///
 /// Raises:
-///     TypeError: ``image`` is not a numpy array or not uint8; ``threads`` is not an int.
+///     TypeError: ``image`` is not uint8 (lists go through ``numpy.asarray`` first);
+///         ``threads`` is not an int.
 ///     ValueError: wrong ndim, a third axis that is not 3, an empty image, ``threads < 1``.
 ///
 /// The GIL is released while the map is computed.
@@ -123,8 +95,10 @@ fn saliency_vsf<'py>(
         Some(t) => count_arg(t, "threads")?,
         None => 1,
     };
-    let arr = ndarray_arg(image, "image", numpy::dtype::<u8>(py), "uint8")?;
-    let shape = arr.shape().to_vec();
+    // A crop view (packed pixels, rows at a larger stride) is read in place: the kernel takes
+    // a row stride.
+    let arr = arrays::array::<u8>(image, "image", Layout::Rows, "")?;
+    let shape = arr.shape.clone();
     let channels = match shape.len() {
         2 => 1,
         3 if shape[2] == 3 => 3,
@@ -145,48 +119,7 @@ fn saliency_vsf<'py>(
             "image: is empty (shape {shape:?}); it needs at least one pixel"
         )));
     }
-    let typed = arr
-        .cast::<PyArrayDyn<u8>>()
-        .map_err(|e| PyTypeError::new_err(format!("image: {e}")))?;
-    let ro = typed
-        .try_readonly()
-        .map_err(|e| PyValueError::new_err(format!("image: cannot be read ({e})")))?;
-    let view = ro.as_array();
-    let strides = view.strides().to_vec(); // in elements = bytes for u8
-    let row_len = w * channels;
-    // In place when pixels (and channels) are packed within a row and rows go forward.
-    let packed = match channels {
-        1 => w == 1 || strides[1] == 1,
-        _ => (w == 1 || strides[1] == 3) && strides[2] == 1,
-    };
-    let row_stride = if h == 1 {
-        Some(row_len)
-    } else {
-        usize::try_from(strides[0]).ok()
-    };
-    let in_place = match row_stride {
-        Some(rs) if packed && rs >= row_len => Some(rs),
-        _ => None,
-    };
-    let copied: Vec<u8>;
-    let (data, row_stride): (&[u8], usize) = match in_place {
-        Some(rs) => {
-            let len = (h - 1) * rs + row_len;
-            // SAFETY: numpy guarantees every element reachable through shape and strides is in
-            // the array's buffer; with positive strides the bytes from the first element (the
-            // view's pointer) to the last one span exactly `len` bytes. `ro` (a shared borrow
-            // registered with numpy's borrow checker) keeps Rust code from writing to it while
-            // the slice lives.
-            (
-                unsafe { std::slice::from_raw_parts(view.as_ptr(), len) },
-                rs,
-            )
-        }
-        None => {
-            copied = view.iter().copied().collect();
-            (&copied[..], row_len)
-        }
-    };
+    let (data, row_stride) = (arr.data(), arr.row_stride());
     let img = ImageView::new(data, h, w, channels, row_stride).map_err(to_py)?;
     // The kernel writes straight into the numpy array: no zero-filled buffer first (a 640×480
     // map is 1.2 MB, whose zeroing costs ~20 µs) and no copy afterwards.
@@ -227,7 +160,8 @@ fn saliency_vsf<'py>(
 ///     at integers).
 ///
 /// Raises:
-///     TypeError: ``saliency`` is not a float32 numpy array; ``l``/``k``/``seed`` not ints.
+///     TypeError: ``saliency`` is neither float32 nor a dtype numpy casts to it safely
+///         (float16, (u)int8, (u)int16); ``l``/``k``/``seed`` not ints.
 ///     ValueError: not 2-D, empty, a NaN/inf value, ``k < 1``, ``l < 1``, ``k > l``,
 ///         ``l > H·W``, seed out of range.
 ///
@@ -241,13 +175,13 @@ fn sample_hypothetic_gaze<'py>(
     k: &Bound<'py, PyAny>,
     seed: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let arr = ndarray_arg(
+    let arr = arrays::array::<f32>(
         saliency,
         "saliency",
-        numpy::dtype::<f32>(py),
-        "float32 (convert with .astype(numpy.float32))",
+        Layout::Packed,
+        " (convert with .astype(numpy.float32))",
     )?;
-    let shape = arr.shape().to_vec();
+    let shape = arr.shape.clone();
     if shape.len() != 2 {
         return Err(PyValueError::new_err(format!(
             "saliency: must be 2-D (H×W), got {}-D shape {shape:?}",
@@ -265,26 +199,7 @@ fn sample_hypothetic_gaze<'py>(
     let seed_v = int_arg(seed, "seed")?;
     let seed = u64::try_from(seed_v)
         .map_err(|_| PyValueError::new_err(format!("seed: must be in [0, 2**64), got {seed_v}")))?;
-    let typed = arr
-        .cast::<PyArrayDyn<f32>>()
-        .map_err(|e| PyTypeError::new_err(format!("saliency: {e}")))?;
-    let ro = typed
-        .try_readonly()
-        .map_err(|e| PyValueError::new_err(format!("saliency: cannot be read ({e})")))?;
-    let copied: Vec<f32>;
-    // `as_slice` also accepts Fortran order, whose flat order is not the raster order.
-    let in_place = if typed.is_c_contiguous() {
-        ro.as_slice().ok()
-    } else {
-        None
-    };
-    let values: &[f32] = match in_place {
-        Some(s) => s,
-        None => {
-            copied = ro.as_array().iter().copied().collect();
-            &copied
-        }
-    };
+    let values = arr.data();
     let pts = py
         .detach(|| {
             no_panic("sample_hypothetic_gaze", || {

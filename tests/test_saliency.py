@@ -161,7 +161,7 @@ def test_output_range_and_quantisation() -> None:
     [
         (np.zeros((10, 10), np.float32), TypeError, "uint8"),
         (np.zeros((10, 10), np.int64), TypeError, "uint8"),
-        ([[1, 2], [3, 4]], TypeError, "numpy.ndarray"),
+        ([[1, 2], [3, 4]], TypeError, "list that numpy.asarray makes dtype int64"),
         (np.zeros(10, np.uint8), ValueError, "2-D"),
         (np.zeros((2, 3, 3, 1), np.uint8), ValueError, "2-D"),
         (np.zeros((10, 10, 4), np.uint8), ValueError, "H×W×3"),

@@ -38,7 +38,8 @@ def saliency_vsf(image: npt.NDArray[np.uint8], threads: int = 1) -> npt.NDArray[
         OpenCV divides 0 by 0) gives all zeros, as OpenCV's x86 build does.
 
     Raises:
-        TypeError: ``image`` is not a numpy array or not uint8; ``threads`` is not an int.
+        TypeError: ``image`` is not uint8 (lists go through ``numpy.asarray`` first);
+            ``threads`` is not an int.
         ValueError: wrong ndim, a third axis that is not 3, an empty image, ``threads < 1``.
 
     The GIL is released while the map is computed.
@@ -66,7 +67,8 @@ def sample_hypothetic_gaze(
         integers).
 
     Raises:
-        TypeError: ``saliency`` is not a float32 numpy array; ``l``/``k``/``seed`` not ints.
+        TypeError: ``saliency`` is neither float32 nor a dtype numpy casts to it safely
+            (float16, (u)int8, (u)int16); ``l``/``k``/``seed`` not ints.
         ValueError: not 2-D, empty, a NaN/inf value, ``k < 1``, ``l < 1``, ``k > l``, ``l > H·W``,
             seed out of range.
 
@@ -109,7 +111,8 @@ def emd(
     then be None). Unequal masses: partial flow of min(sum w_a, sum w_b), divided by that total
     flow (Rubner et al. 2000). Zero weights ignored. ``return_flow=True`` → (distance, flow (m, n)).
     ValueError on bad shapes, NaN/inf, negative weights, all-zero signatures, or total masses
-    differing by more than 1e6×; TypeError on unsupported dtypes (float32/int are converted).
+    differing by more than 1e6×; TypeError on unsupported dtypes (integer and float16/float32
+    arrays and lists are converted); NotOptimalError if optimality could not be proven.
     """
 
 def emd_1d(pos_a: _ArrayIn, w_a: _ArrayIn, pos_b: _ArrayIn, w_b: _ArrayIn) -> float:
