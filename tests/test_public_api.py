@@ -27,15 +27,13 @@ def test_the_stub_declares_exactly_the_extensions_functions_and_classes() -> Non
     assert declared == built
 
 
-def _stub_functions() -> dict[str, ast.FunctionDef]:
-    """The stub's functions by name; for an overloaded one, its implementation signature."""
+def _stub_functions() -> dict[str, list[ast.FunctionDef]]:
+    """The stub's functions by name: one definition, or each overload."""
     stub = ast.parse((Path(gazeintent.__file__).parent / "_core.pyi").read_text())
-    out: dict[str, ast.FunctionDef] = {}
+    out: dict[str, list[ast.FunctionDef]] = {}
     for node in stub.body:
-        if isinstance(node, ast.FunctionDef) and not any(
-            isinstance(d, ast.Name) and d.id == "overload" for d in node.decorator_list
-        ):
-            out[node.name] = node
+        if isinstance(node, ast.FunctionDef):
+            out.setdefault(node.name, []).append(node)
     return out
 
 
@@ -67,7 +65,17 @@ def test_kernel_signature_is_introspectable_and_matches_the_stub(name: str) -> N
     fn = getattr(core, name)
     sig = inspect.signature(fn)  # raises ValueError when the extension gives no text signature
     got = [(p.name, p.kind, p.default) for p in sig.parameters.values()]
-    assert got == _stub_parameters(_stub_functions()[name])
+    stubs = [_stub_parameters(f) for f in _stub_functions()[name]]
+    if len(stubs) == 1:
+        assert got == stubs[0]
+        return
+    # Overloads: each has the same names and kinds; a default it states is the runtime's, and
+    # every runtime default is stated by one of them.
+    for stub in stubs:
+        assert [(n, k) for n, k, _ in stub] == [(n, k) for n, k, _ in got]
+        assert all(d == inspect.Parameter.empty or d == g for (_, _, d), (_, _, g) in zip(stub, got))
+    for i, (_, _, g) in enumerate(got):
+        assert g == inspect.Parameter.empty or any(stub[i][2] == g for stub in stubs)
 
 
 @pytest.mark.parametrize("name", _KERNELS)

@@ -5,6 +5,22 @@ from typing import Literal, overload
 import numpy as np
 import numpy.typing as npt
 
+# pyo3 lists every name it adds to the module in __all__, in this order.
+__all__ = [
+    "__version__",
+    "NotOptimalError",
+    "KernelPanicError",
+    "saliency_vsf",
+    "sample_hypothetic_gaze",
+    "signature",
+    "emd",
+    "emd_1d",
+    "emd_batch",
+    "emd_1d_batch",
+    "kl_divergence",
+    "bhattacharyya",
+]
+
 __version__: str
 
 class NotOptimalError(RuntimeError):
@@ -101,7 +117,8 @@ def emd(
     pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
     cost: _ArrayIn | None = None, return_flow: Literal[True],
 ) -> tuple[float, _F]: ...
-def emd(
+@overload
+def emd(  # return_flow not known statically
     pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
     cost: _ArrayIn | None = None, return_flow: bool = False,
 ) -> float | tuple[float, _F]:
