@@ -271,15 +271,28 @@ fn batch_dims(
     ))
 }
 
-/// The four arrays of a batch call, converted and checked against each other: the same number
-/// of pairs N on both sides. Returns the arrays with (N, m, n, d_a, d_b).
-#[allow(clippy::type_complexity)]
+/// The four arrays of a batch call, converted and checked against each other.
+struct Batch<'py> {
+    pa: Arr<'py>,
+    wa: Arr<'py>,
+    pb: Arr<'py>,
+    wb: Arr<'py>,
+    /// Pairs N (the same on both sides).
+    pairs: usize,
+    /// Entries per signature on side a (m) and b (n).
+    m: usize,
+    n: usize,
+    /// Coordinates per position on side a and b.
+    da: usize,
+    db: usize,
+}
+
 fn batch_args<'py>(
     pos_a: &Bound<'py, PyAny>,
     w_a: &Bound<'py, PyAny>,
     pos_b: &Bound<'py, PyAny>,
     w_b: &Bound<'py, PyAny>,
-) -> PyResult<([Arr<'py>; 4], (usize, usize, usize, usize, usize))> {
+) -> PyResult<Batch<'py>> {
     let (pa, wa, pb, wb) = (
         to_f64(pos_a, "pos_a")?,
         to_f64(w_a, "w_a")?,
@@ -293,7 +306,17 @@ fn batch_args<'py>(
             "w_b: {nb} pairs but w_a has {na}"
         )));
     }
-    Ok(([pa, wa, pb, wb], (na, m, n, da, db)))
+    Ok(Batch {
+        pa,
+        wa,
+        pb,
+        wb,
+        pairs: na,
+        m,
+        n,
+        da,
+        db,
+    })
 }
 
 fn pair_error(k: usize) -> impl Fn(emd_core::CoreError) -> emd_core::CoreError {
@@ -319,13 +342,14 @@ fn emd_batch<'py>(
     pos_b: &Bound<'py, PyAny>,
     w_b: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let ([pa, wa, pb, wb], (na, m, n, da, db)) = batch_args(pos_a, w_a, pos_b, w_b)?;
+    let b = batch_args(pos_a, w_a, pos_b, w_b)?;
+    let (na, m, n, da, db) = (b.pairs, b.m, b.n, b.da, b.db);
     if da != db {
         return Err(PyValueError::new_err(format!(
             "pos_b: dimension {db} differs from pos_a's {da}"
         )));
     }
-    let (pad, wad, pbd, wbd) = (pa.data(), wa.data(), pb.data(), wb.data());
+    let (pad, wad, pbd, wbd) = (b.pa.data(), b.wa.data(), b.pb.data(), b.wb.data());
     let out = run(py, || {
         let mut s = Solver::new();
         (0..na)
@@ -357,13 +381,14 @@ fn emd_1d_batch<'py>(
     pos_b: &Bound<'py, PyAny>,
     w_b: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let ([pa, wa, pb, wb], (na, m, n, da, db)) = batch_args(pos_a, w_a, pos_b, w_b)?;
-    if da != 1 || db != 1 {
+    let b = batch_args(pos_a, w_a, pos_b, w_b)?;
+    let (na, m, n) = (b.pairs, b.m, b.n);
+    if b.da != 1 || b.db != 1 {
         return Err(PyValueError::new_err(
             "pos_a/pos_b: emd_1d_batch needs 1-D positions of shape (N, m) and (N, n)",
         ));
     }
-    let (pad, wad, pbd, wbd) = (pa.data(), wa.data(), pb.data(), wb.data());
+    let (pad, wad, pbd, wbd) = (b.pa.data(), b.wa.data(), b.pb.data(), b.wb.data());
     let out = run(py, || {
         let mut x = Exact1d::new();
         (0..na)
