@@ -1,16 +1,20 @@
 """gazeintent: which object is a person wearing eye-tracking glasses looking at?
 
 The numeric kernels (VSF saliency, hypothetic-gaze sampling, signatures, transportation-simplex
-EMD, KL / Bhattacharyya, 1-NN with null rejection) are Rust, in ``gazeintent._core``; they are
-re-exported here with the main classes of the method layer. The package has three layers, each
-importing only from those below it: :mod:`gazeintent.method` (classifiers, gesture, pipeline),
-:mod:`gazeintent.adapters` (detection, sources, ROS messages, robot, recording) and
-:mod:`gazeintent.apps` (CLI commands, live loop, demo, evaluation, simulator).
+EMD, KL / Bhattacharyya) are Rust, in ``gazeintent._core``; they are re-exported here with
+the two exceptions they raise besides ``ValueError``/``TypeError``: ``NotOptimalError`` (the
+EMD solver could not prove optimality) and ``KernelPanicError`` (a bug in the extension), both
+subclasses of ``RuntimeError``, and with the main classes of the method layer. The package has
+three layers, each importing only from those below it: :mod:`gazeintent.method` (classifiers,
+gesture, pipeline), :mod:`gazeintent.adapters` (detection, sources, ROS messages, robot,
+recording) and :mod:`gazeintent.apps` (CLI commands, live loop, demo, evaluation, simulator).
 """
 
 from __future__ import annotations
 
 from gazeintent._core import (  # the kernel API, documented in _core.pyi
+    KernelPanicError,
+    NotOptimalError,
     __version__,
     bhattacharyya,
     emd,
@@ -18,7 +22,6 @@ from gazeintent._core import (  # the kernel API, documented in _core.pyi
     emd_1d_batch,
     emd_batch,
     kl_divergence,
-    nearest,
     saliency_vsf,
     sample_hypothetic_gaze,
     signature,
@@ -50,7 +53,9 @@ __all__ = [
     "emd_1d_batch",
     "kl_divergence",
     "bhattacharyya",
-    "nearest",
+    # the kernels' own exceptions (both RuntimeError subclasses)
+    "NotOptimalError",
+    "KernelPanicError",
     # the Python layer
     "GazeEMD",
     "GazeEMDConfig",

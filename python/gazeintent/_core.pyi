@@ -1,12 +1,35 @@
 """Type stubs of the Rust extension module ``gazeintent._core``."""
 
-from collections.abc import Sequence
 from typing import Literal, overload
 
 import numpy as np
 import numpy.typing as npt
 
+# pyo3 lists every name it adds to the module in __all__, in this order.
+__all__ = [
+    "__version__",
+    "NotOptimalError",
+    "KernelPanicError",
+    "saliency_vsf",
+    "sample_hypothetic_gaze",
+    "signature",
+    "emd",
+    "emd_1d",
+    "emd_batch",
+    "emd_1d_batch",
+    "kl_divergence",
+    "bhattacharyya",
+]
+
 __version__: str
+
+class NotOptimalError(RuntimeError):
+    """The EMD solver could not prove that its flow is optimal (its iteration cap was reached or
+    its basis became inconsistent); no distance is returned rather than a possibly wrong one."""
+
+class KernelPanicError(RuntimeError):
+    """A Rust kernel panicked: a bug in gazeintent's extension, not a problem with the input. The
+    message names the kernel and the panic's text; please report it."""
 
 # ---------------------------------------------------------------- saliency and sampling
 # (saliency_vsf, sample_hypothetic_gaze)
@@ -31,7 +54,8 @@ def saliency_vsf(image: npt.NDArray[np.uint8], threads: int = 1) -> npt.NDArray[
         OpenCV divides 0 by 0) gives all zeros, as OpenCV's x86 build does.
 
     Raises:
-        TypeError: ``image`` is not a numpy array or not uint8; ``threads`` is not an int.
+        TypeError: ``image`` is not uint8 (lists go through ``numpy.asarray`` first);
+            ``threads`` is not an int.
         ValueError: wrong ndim, a third axis that is not 3, an empty image, ``threads < 1``.
 
     The GIL is released while the map is computed.
@@ -59,14 +83,15 @@ def sample_hypothetic_gaze(
         integers).
 
     Raises:
-        TypeError: ``saliency`` is not a float32 numpy array; ``l``/``k``/``seed`` not ints.
+        TypeError: ``saliency`` is neither float32 nor a dtype numpy casts to it safely
+            (float16, (u)int8, (u)int16); ``l``/``k``/``seed`` not ints.
         ValueError: not 2-D, empty, a NaN/inf value, ``k < 1``, ``l < 1``, ``k > l``, ``l > H·W``,
             seed out of range.
 
     The GIL is released while the points are drawn.
     """
 
-# ---------------------------------------------------------------- signatures, EMD, divergences, 1-NN
+# ---------------------------------------------------------------- signatures, EMD, divergences
 
 _F = npt.NDArray[np.float64]
 _ArrayIn = npt.ArrayLike
@@ -87,14 +112,25 @@ def signature(
 def emd(
     pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
     cost: _ArrayIn | None = None, return_flow: Literal[False] = False,
-) -> float:
+) -> float: ...
+@overload
+def emd(
+    pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
+    cost: _ArrayIn | None = None, return_flow: Literal[True],
+) -> tuple[float, _F]: ...
+@overload
+def emd(  # return_flow not known statically
+    pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
+    cost: _ArrayIn | None = None, return_flow: bool = False,
+) -> float | tuple[float, _F]:
     """Earth Mover's Distance by the transportation simplex (exact LP optimum, float64).
 
     pos (m,) or (m, d) with |x-y| / Euclidean ground distance, or ``cost`` (m, n) (positions may
     then be None). Unequal masses: partial flow of min(sum w_a, sum w_b), divided by that total
     flow (Rubner et al. 2000). Zero weights ignored. ``return_flow=True`` → (distance, flow (m, n)).
     ValueError on bad shapes, NaN/inf, negative weights, all-zero signatures, or total masses
-    differing by more than 1e6×; TypeError on unsupported dtypes (float32/int are converted).
+    differing by more than 1e6×; TypeError on unsupported dtypes (integer and float16/float32
+    arrays and lists are converted); NotOptimalError if optimality could not be proven.
     """
 @overload
 def emd(
@@ -118,19 +154,3 @@ def kl_divergence(p: _ArrayIn, q: _ArrayIn) -> float:
 
 def bhattacharyya(p: _ArrayIn, q: _ArrayIn) -> float:
     """Bhattacharyya (Hellinger) distance as cv2.compareHist(p, q, HISTCMP_BHATTACHARYYA)."""
-
-def nearest(
-    query_pos: _ArrayIn | None,
-    query_w: _ArrayIn,
-    cand_pos: Sequence[_ArrayIn] | _ArrayIn | None,
-    cand_w: Sequence[_ArrayIn] | _ArrayIn,
-    threshold: float,
-    *,
-    measure: Literal["emd", "kl", "bhattacharyya"] = "emd",
-) -> tuple[int | None, _F]:
-    """1-NN with null rejection: (index of the nearest candidate, or None if its distance is
-    greater than ``threshold`` (equal is accepted), distances (N,)). Ties → lowest index.
-
-    measure="emd": exact 1-D form for 1-D equal masses, simplex otherwise; "kl"/"bhattacharyya":
-    weights are aligned histograms (positions ignored, may be None)."""
-

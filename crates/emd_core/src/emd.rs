@@ -15,9 +15,9 @@
 //! potentials follow along the staircase without building the tree; release builds skip even the
 //! cost matrix and the optimality test there, [`Solver::verify_optimality`] forces both), and
 //! otherwise the modified row-minimum rule (rows round-robin, one allocation per visit) for equal
-//! masses, the plain row-minimum rule when a dummy line takes the excess (Vogel's approximation is
-//! available via [`InitialBasis::Vogel`]; it saves pivots but costs more than it saves on the
-//! signatures measured). Each basis is a spanning
+//! masses, the plain row-minimum rule when a dummy line takes the excess (Vogel's approximation
+//! was measured too: it saves pivots but costs more than it saves on the signatures measured, so
+//! it is not offered; see docs/benchmarks.md). Each basis is a spanning
 //! tree on the m+n row/column nodes with exactly m+n−1 basic cells (degenerate zero-flow cells are
 //! kept), stored network-simplex style: parent and parent cell, a cyclic preorder thread, subtree
 //! sizes and the last node of each subtree. The cycle of an entering cell is found by climbing
@@ -55,7 +55,11 @@ pub const MAX_CELLS: usize = 1 << 24;
 #[derive(Debug, Clone, Copy)]
 pub enum Ground<'a> {
     /// Positions, `dim` coordinates per entry (row-major); Euclidean ground distance.
-    Points { a: &'a [f64], b: &'a [f64], dim: usize },
+    Points {
+        a: &'a [f64],
+        b: &'a [f64],
+        dim: usize,
+    },
     /// A caller-given cost matrix, row-major `m × n` (m = len of weights a, n = len of weights b).
     Cost(&'a [f64]),
 }
@@ -68,15 +72,24 @@ pub fn check_weights(arg: &'static str, w: &[f64]) -> Result<f64> {
     let mut s = 0.0;
     for (k, &x) in w.iter().enumerate() {
         if !x.is_finite() {
-            return Err(CoreError::invalid(arg, format!("contains a non-finite weight ({x}) at index {k}")));
+            return Err(CoreError::invalid(
+                arg,
+                format!("contains a non-finite weight ({x}) at index {k}"),
+            ));
         }
         if x < 0.0 {
-            return Err(CoreError::invalid(arg, format!("contains a negative weight ({x}) at index {k}")));
+            return Err(CoreError::invalid(
+                arg,
+                format!("contains a negative weight ({x}) at index {k}"),
+            ));
         }
         s += x;
     }
     if s <= 0.0 {
-        return Err(CoreError::invalid(arg, "all weights are zero (empty signature)"));
+        return Err(CoreError::invalid(
+            arg,
+            "all weights are zero (empty signature)",
+        ));
     }
     if !s.is_finite() {
         return Err(CoreError::invalid(arg, "the sum of the weights overflows"));
@@ -90,10 +103,20 @@ pub fn check_positions(arg: &'static str, p: &[f64], n: usize, dim: usize) -> Re
         return Err(CoreError::invalid(arg, "point dimension must be >= 1"));
     }
     if p.len() != n * dim {
-        return Err(CoreError::invalid(arg, format!("has {} values, expected {} (= {n} weights × dimension {dim})", p.len(), n * dim)));
+        return Err(CoreError::invalid(
+            arg,
+            format!(
+                "has {} values, expected {} (= {n} weights × dimension {dim})",
+                p.len(),
+                n * dim
+            ),
+        ));
     }
     if let Some(k) = p.iter().position(|v| !v.is_finite()) {
-        return Err(CoreError::invalid(arg, format!("contains a non-finite value ({}) at flat index {k}", p[k])));
+        return Err(CoreError::invalid(
+            arg,
+            format!("contains a non-finite value ({}) at flat index {k}", p[k]),
+        ));
     }
     Ok(())
 }
@@ -101,7 +124,7 @@ pub fn check_positions(arg: &'static str, p: &[f64], n: usize, dim: usize) -> Re
 /// Rule for the initial basic feasible solution of the non-1-D (or unequal-mass) case.
 ///
 /// Measured on random 2-D signatures (see docs/benchmarks.md): Vogel's approximation needs the
-/// fewest pivots but costs far more than it saves; the modified row minimum needs ~10 % fewer
+/// fewest pivots but costs far more than it saves (so it is not one of the rules); the modified row minimum needs ~10 % fewer
 /// pivots than the plain row rule for the same setup work (64 points: 193 vs 215 pivots, −11 %
 /// wall time), so `Auto` uses it wherever no dummy line balances the masses.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -115,8 +138,6 @@ pub enum InitialBasis {
     /// Rows visited round-robin, each visit serving one allocation at the row's cheapest active
     /// column (the row minimum for unequal masses, whose dummy line must be served last).
     ModifiedRowMinimum,
-    /// Vogel's approximation (largest regret first), penalties kept incrementally.
-    Vogel,
 }
 
 /// Reusable workspace of the transportation simplex.
@@ -162,17 +183,9 @@ pub struct Solver {
     stack: Vec<usize>,
     path_a: Vec<usize>,
     path_b: Vec<usize>,
-    // Vogel bookkeeping.
+    // Row-minimum bookkeeping: the rows still to serve, and 0 / −∞ per active / retired column.
     row_on: Vec<bool>,
-    col_on: Vec<bool>,
     col_mask: Vec<f64>,
-    rb1: Vec<usize>,
-    rb2: Vec<usize>,
-    cb1: Vec<usize>,
-    cb2: Vec<usize>,
-    rpen: Vec<f64>,
-    cpen: Vec<f64>,
-    cost_t: Vec<f64>,
     price_row: usize,
     // Pricing kernel of the current solve, and a test-only override of the detected one.
     isa: Isa,
@@ -242,7 +255,10 @@ fn first_equal<const L: usize>(row: &[f64], sub: &[f64], target: f64, fallback: 
         }
     }
     let body = row.len() - tc.len();
-    tc.iter().zip(ts).position(|(&c, &s)| c - s == target).map_or(fallback, |t| body + t)
+    tc.iter()
+        .zip(ts)
+        .position(|(&c, &s)| c - s == target)
+        .map_or(fallback, |t| body + t)
 }
 
 /// [`first_equal`] through the AVX-512 version in the 8-lane kernels.
@@ -273,7 +289,12 @@ unsafe fn first_equal_avx512(row: &[f64], sub: &[f64], target: f64, fallback: us
         let mut bits = 0u64;
         for c in 0..8 {
             // SAFETY: k + 8c + 8 ≤ n for c < 8, within both slices.
-            let (x, y) = unsafe { (_mm512_loadu_pd(row.as_ptr().add(k + 8 * c)), _mm512_loadu_pd(sub.as_ptr().add(k + 8 * c))) };
+            let (x, y) = unsafe {
+                (
+                    _mm512_loadu_pd(row.as_ptr().add(k + 8 * c)),
+                    _mm512_loadu_pd(sub.as_ptr().add(k + 8 * c)),
+                )
+            };
             bits |= (_mm512_cmp_pd_mask::<_CMP_EQ_OQ>(_mm512_sub_pd(x, y), t) as u64) << (8 * c);
         }
         if bits != 0 {
@@ -392,7 +413,10 @@ impl Solver {
     /// A workspace using the given initial-basis rule for the general case (the sorted 1-D
     /// equal-mass case always starts from the north-west corner).
     pub fn with_initial_basis(initial_basis: InitialBasis) -> Self {
-        Self { initial_basis, ..Self::default() }
+        Self {
+            initial_basis,
+            ..Self::default()
+        }
     }
 
     /// Number of simplex pivots of the last solve (0 when the initial basis was optimal).
@@ -415,7 +439,12 @@ impl Solver {
         }
         // The dense cost matrix must fit in memory: refuse instead of aborting on allocation.
         if m0.checked_mul(n0).is_none_or(|c| c > MAX_CELLS) {
-            return Err(CoreError::invalid("w_b", format!("{m0} × {n0} signatures exceed the {MAX_CELLS}-cell limit of the dense solver")));
+            return Err(CoreError::invalid(
+                "w_b",
+                format!(
+                    "{m0} × {n0} signatures exceed the {MAX_CELLS}-cell limit of the dense solver"
+                ),
+            ));
         }
         match ground {
             Ground::Points { a, b, dim } => {
@@ -424,10 +453,21 @@ impl Solver {
             }
             Ground::Cost(c) => {
                 if c.len() != m0 * n0 {
-                    return Err(CoreError::invalid("cost", format!("has {} entries, expected {m0}×{n0} = {}", c.len(), m0 * n0)));
+                    return Err(CoreError::invalid(
+                        "cost",
+                        format!("has {} entries, expected {m0}×{n0} = {}", c.len(), m0 * n0),
+                    ));
                 }
                 if let Some(k) = c.iter().position(|v| !v.is_finite()) {
-                    return Err(CoreError::invalid("cost", format!("contains a non-finite value ({}) at ({}, {})", c[k], k / n0, k % n0)));
+                    return Err(CoreError::invalid(
+                        "cost",
+                        format!(
+                            "contains a non-finite value ({}) at ({}, {})",
+                            c[k],
+                            k / n0,
+                            k % n0
+                        ),
+                    ));
                 }
             }
         }
@@ -531,9 +571,10 @@ impl Solver {
             self.init_northwest();
         } else {
             match self.initial_basis {
-                InitialBasis::Vogel => self.init_vogel(),
                 InitialBasis::RowMinimum => self.init_row_minimum(false),
-                InitialBasis::Auto | InitialBasis::ModifiedRowMinimum => self.init_row_minimum(!self.dummy_row && !self.dummy_col),
+                InitialBasis::Auto | InitialBasis::ModifiedRowMinimum => {
+                    self.init_row_minimum(!self.dummy_row && !self.dummy_col)
+                }
             }
         }
     }
@@ -613,7 +654,14 @@ impl Solver {
 
     /// [`Self::allocate`] with the cell's cost given (the lean 1-D path has no cost matrix).
     #[inline]
-    fn allocate_at(&mut self, i: usize, j: usize, c: f64, rows_left: usize, cols_left: usize) -> bool {
+    fn allocate_at(
+        &mut self,
+        i: usize,
+        j: usize,
+        c: f64,
+        rows_left: usize,
+        cols_left: usize,
+    ) -> bool {
         let (s, d) = (self.sup[i], self.dem[j]);
         let retire_row = if cols_left == 1 {
             true
@@ -799,134 +847,6 @@ impl Solver {
         }
     }
 
-    fn rescan_row(&mut self, i: usize) {
-        let n = self.n;
-        let row = &self.cost[i * n..(i + 1) * n];
-        let (mut b1, mut b2) = (NONE, NONE);
-        let (mut c1, mut c2) = (f64::INFINITY, f64::INFINITY);
-        for (j, &c) in row.iter().enumerate() {
-            if !self.col_on[j] {
-                continue;
-            }
-            if c < c1 {
-                b2 = b1;
-                c2 = c1;
-                b1 = j;
-                c1 = c;
-            } else if c < c2 || b2 == NONE {
-                b2 = j;
-                c2 = c;
-            }
-        }
-        self.rb1[i] = b1;
-        self.rb2[i] = b2;
-        self.rpen[i] = if b2 == NONE { c1 } else { c2 - c1 };
-    }
-
-    fn rescan_col(&mut self, j: usize) {
-        let m = self.m;
-        // Column scans read the transposed copy: contiguous instead of stride-n.
-        let col = &self.cost_t[j * m..(j + 1) * m];
-        let (mut b1, mut b2) = (NONE, NONE);
-        let (mut c1, mut c2) = (f64::INFINITY, f64::INFINITY);
-        for (i, &c) in col.iter().enumerate() {
-            if !self.row_on[i] {
-                continue;
-            }
-            if c < c1 {
-                b2 = b1;
-                c2 = c1;
-                b1 = i;
-                c1 = c;
-            } else if c < c2 || b2 == NONE {
-                b2 = i;
-                c2 = c;
-            }
-        }
-        self.cb1[j] = b1;
-        self.cb2[j] = b2;
-        self.cpen[j] = if b2 == NONE { c1 } else { c2 - c1 };
-    }
-
-    /// Vogel's approximation: repeatedly serve the line with the largest regret (difference of its
-    /// two cheapest active cells) at its cheapest cell. Each row/column keeps its two cheapest
-    /// active partners and is rescanned only when one of them is retired.
-    fn init_vogel(&mut self) {
-        self.clear_basis();
-        let (m, n) = (self.m, self.n);
-        self.row_on.clear();
-        self.row_on.resize(m, true);
-        self.col_on.clear();
-        self.col_on.resize(n, true);
-        self.rb1.resize(m, NONE);
-        self.rb2.resize(m, NONE);
-        self.cb1.resize(n, NONE);
-        self.cb2.resize(n, NONE);
-        self.rpen.resize(m, 0.0);
-        self.cpen.resize(n, 0.0);
-        self.cost_t.clear();
-        self.cost_t.resize(m * n, 0.0);
-        for i in 0..m {
-            for j in 0..n {
-                self.cost_t[j * m + i] = self.cost[i * n + j];
-            }
-        }
-        for i in 0..m {
-            self.rescan_row(i);
-        }
-        for j in 0..n {
-            self.rescan_col(j);
-        }
-        let (mut rows_left, mut cols_left) = (m, n);
-        while rows_left > 0 && cols_left > 0 {
-            // Line of largest penalty (retired lines hold -inf).
-            let mut best = f64::NEG_INFINITY;
-            let (mut bi, mut bj) = (NONE, NONE);
-            for (i, &p) in self.rpen[..m].iter().enumerate() {
-                if p > best {
-                    best = p;
-                    bi = i;
-                }
-            }
-            let mut col_wins = false;
-            for (j, &p) in self.cpen[..n].iter().enumerate() {
-                if p > best {
-                    best = p;
-                    bj = j;
-                    col_wins = true;
-                }
-            }
-            if col_wins {
-                bi = self.cb1[bj];
-            } else {
-                bj = self.rb1[bi];
-            }
-            let last = rows_left == 1 && cols_left == 1;
-            if self.allocate(bi, bj, rows_left, cols_left) {
-                self.row_on[bi] = false;
-                self.rpen[bi] = f64::NEG_INFINITY;
-                rows_left -= 1;
-                if last {
-                    break;
-                }
-                for j in 0..n {
-                    if self.col_on[j] && (self.cb1[j] == bi || self.cb2[j] == bi) {
-                        self.rescan_col(j);
-                    }
-                }
-            } else {
-                self.col_on[bj] = false;
-                self.cpen[bj] = f64::NEG_INFINITY;
-                cols_left -= 1;
-                for i in 0..m {
-                    if self.row_on[i] && (self.rb1[i] == bj || self.rb2[i] == bj) {
-                        self.rescan_row(i);
-                    }
-                }
-            }
-        }
-    }
-
     /// Build the basis tree from scratch (once per solve): parent pointers and parent edges,
     /// the preorder thread (`thread[v]` = next node in preorder, cyclic through the root, and its
     /// inverse), subtree sizes, the last node of each subtree in preorder, and the dual potentials.
@@ -961,7 +881,14 @@ impl Solver {
             adj[fill[c]] = k;
             fill[c] += 1;
         }
-        for v in [&mut self.parent, &mut self.pedge, &mut self.thread, &mut self.rev_thread, &mut self.last, &mut self.succ] {
+        for v in [
+            &mut self.parent,
+            &mut self.pedge,
+            &mut self.thread,
+            &mut self.rev_thread,
+            &mut self.last,
+            &mut self.succ,
+        ] {
             v.clear();
             v.resize(nodes, NONE);
         }
@@ -969,7 +896,13 @@ impl Solver {
         self.pot.resize(nodes, 0.0);
         self.parent[0] = 0;
         // Depth-first from the root; the pop order of the stack is a preorder.
-        let (adj_start, adj, e_row, e_col, e_cost) = (&self.adj_start[..], &self.adj[..], &self.e_row[..], &self.e_col[..], &self.e_cost[..]);
+        let (adj_start, adj, e_row, e_col, e_cost) = (
+            &self.adj_start[..],
+            &self.adj[..],
+            &self.e_row[..],
+            &self.e_col[..],
+            &self.e_cost[..],
+        );
         let (parent, pedge, pot) = (&mut self.parent[..], &mut self.pedge[..], &mut self.pot[..]);
         let order = &mut self.path_a;
         order.clear();
@@ -1067,7 +1000,10 @@ impl Solver {
             }
         }
         let scale = self.e_cost.iter().fold(1.0f64, |s, &c| s.max(c.abs()));
-        (0..self.e_row.len()).all(|k| (self.pot[self.e_row[k]] + self.pot[m + self.e_col[k]] - self.e_cost[k]).abs() <= 1e-9 * scale)
+        (0..self.e_row.len()).all(|k| {
+            (self.pot[self.e_row[k]] + self.pot[m + self.e_col[k]] - self.e_cost[k]).abs()
+                <= 1e-9 * scale
+        })
     }
 
     /// Pivot cell (i, j) into the basis. Returns the step size θ.
@@ -1156,7 +1092,10 @@ impl Solver {
             }
         }
         // A real check (once per pivot): every later index derives from the leaving node.
-        assert!(u_out != NONE, "no blocking cell on the cycle (non-finite flow?)");
+        assert!(
+            u_out != NONE,
+            "no blocking cell on the cycle (non-finite flow?)"
+        );
         let leave = at(&self.pedge, u_out);
         let c_in = at(&self.cost, i * n + j);
         *at_mut(&mut self.e_row, leave) = i;
@@ -1174,13 +1113,23 @@ impl Solver {
         // Potentials are fixed only up to that shift, so shift whichever side is smaller: S
         // (its preorder segment q..last[q]) or the rest of the tree by −δ (the remaining arc of
         // the cyclic thread); reduced costs are the same either way.
-        let (thread, rev_thread, pot, sign_bit) = (&self.thread[..], &self.rev_thread[..], &mut self.pot[..], &self.sign_bit[..]);
+        let (thread, rev_thread, pot, sign_bit) = (
+            &self.thread[..],
+            &self.rev_thread[..],
+            &mut self.pot[..],
+            &self.sign_bit[..],
+        );
         let nodes = m + n;
         let s_size = at(&self.succ, q);
         let (first, last, count, d_row) = if 2 * s_size <= nodes {
             (q, at(&self.last, q), s_size, d_row)
         } else {
-            (at(thread, at(&self.last, q)), at(&self.rev_thread, q), nodes - s_size, -d_row)
+            (
+                at(thread, at(&self.last, q)),
+                at(&self.rev_thread, q),
+                nodes - s_size,
+                -d_row,
+            )
         };
         // The side is a run of `count` consecutive preorder nodes from `first` to `last`; it is
         // walked from both ends at once (thread forwards, reverse thread backwards): two
@@ -1188,7 +1137,12 @@ impl Solver {
         // from the subtree sizes, so the walk is bounded by the node count even if the thread
         // were broken (never observed; the verifying solve would report it).
         debug_assert!(count >= 1 && count <= nodes);
-        debug_assert!(thread.len() >= nodes && rev_thread.len() >= nodes && pot.len() >= nodes && sign_bit.len() >= nodes);
+        debug_assert!(
+            thread.len() >= nodes
+                && rev_thread.len() >= nodes
+                && pot.len() >= nodes
+                && sign_bit.len() >= nodes
+        );
         let (mut f, mut b) = (first, last);
         // Sign flip for column nodes by XOR with the node's sign bit from a table (a row/column
         // test here compiles to a branch that mispredicts).
@@ -1240,7 +1194,8 @@ impl Solver {
             *at_mut(&mut self.succ, a) -= size_s & (below_join as usize).wrapping_neg();
             let last_a = at(&self.last, a);
             let ends_with_s = last_a == last_old;
-            *at_mut(&mut self.last, a) = std::hint::select_unpredictable(ends_with_s, before, last_a);
+            *at_mut(&mut self.last, a) =
+                std::hint::select_unpredictable(ends_with_s, before, last_a);
             // Above the join only the chain of segments that ended with S can change.
             if (!below_join && !ends_with_s) || a == 0 {
                 break;
@@ -1282,7 +1237,10 @@ impl Solver {
             // Piece B: b_start .. xi_last, empty when prev's segment ends xi's. Linked without a
             // branch: an empty piece writes its links into the scratch slot at index `nodes`.
             let has_b = prev_last != xi_last;
-            let (from, to) = (std::hint::select_unpredictable(has_b, tail, scratch), std::hint::select_unpredictable(has_b, b_start, scratch));
+            let (from, to) = (
+                std::hint::select_unpredictable(has_b, tail, scratch),
+                std::hint::select_unpredictable(has_b, b_start, scratch),
+            );
             *at_mut(&mut self.thread, from) = b_start;
             *at_mut(&mut self.rev_thread, to) = tail;
             tail = std::hint::select_unpredictable(has_b, xi_last, tail);
@@ -1433,7 +1391,10 @@ impl Solver {
                 shipped += f;
             }
             if shipped <= 0.0 {
-                return Err(CoreError::NotOptimal { iterations: 0, msg: "no flow between real entries".into() });
+                return Err(CoreError::NotOptimal {
+                    iterations: 0,
+                    msg: "no flow between real entries".into(),
+                });
             }
             return Ok(work / shipped);
         }
@@ -1447,7 +1408,10 @@ impl Solver {
                 lanes[l] = if lanes[l] > a { lanes[l] } else { a };
             }
         }
-        let scale = rest.iter().chain(&lanes).fold(0.0f64, |s, &c| s.max(c.abs()));
+        let scale = rest
+            .iter()
+            .chain(&lanes)
+            .fold(0.0f64, |s, &c| s.max(c.abs()));
         // Reduced costs carry rounding from summing potentials along tree paths (depth ≤ m+n).
         let tol = scale * 1e-13 * (m + n).max(8) as f64;
         let mass_tol = self.total_flow * 1e-14;
@@ -1465,26 +1429,42 @@ impl Solver {
             self.staircase_potentials();
         } else {
             if !self.build_tree() {
-                return Err(CoreError::NotOptimal { iterations: 0, msg: "initial basis is not a spanning tree (internal error)".into() });
+                return Err(CoreError::NotOptimal {
+                    iterations: 0,
+                    msg: "initial basis is not a spanning tree (internal error)".into(),
+                });
             }
             tree_ready = true;
         }
         loop {
             let bland = self.bland_only || degenerate_run > degenerate_limit;
-            let enter = if bland { self.price_bland(tol) } else { self.price_block(tol) };
+            let enter = if bland {
+                self.price_bland(tol)
+            } else {
+                self.price_block(tol)
+            };
             let Some((i, j)) = enter else { break };
             if !tree_ready {
                 if !self.build_tree() {
-                    return Err(CoreError::NotOptimal { iterations: 0, msg: "initial basis is not a spanning tree (internal error)".into() });
+                    return Err(CoreError::NotOptimal {
+                        iterations: 0,
+                        msg: "initial basis is not a spanning tree (internal error)".into(),
+                    });
                 }
                 tree_ready = true;
             }
             if self.iterations >= max_iter {
-                return Err(CoreError::NotOptimal { iterations: self.iterations, msg: "iteration cap reached with negative reduced costs left".into() });
+                return Err(CoreError::NotOptimal {
+                    iterations: self.iterations,
+                    msg: "iteration cap reached with negative reduced costs left".into(),
+                });
             }
             let theta = self.pivot(i, j, bland);
             if self.verifying() && !self.tree_is_consistent() {
-                return Err(CoreError::NotOptimal { iterations: self.iterations, msg: "basis tree inconsistent after a pivot (internal error)".into() });
+                return Err(CoreError::NotOptimal {
+                    iterations: self.iterations,
+                    msg: "basis tree inconsistent after a pivot (internal error)".into(),
+                });
             }
             self.iterations += 1;
             self.bland_pivots += bland as usize;
@@ -1506,7 +1486,11 @@ impl Solver {
             }
         }
         if shipped <= 0.0 {
-            return Err(CoreError::NotOptimal { iterations: self.iterations, msg: "no flow between real entries (mass ratio beyond floating-point range?)".into() });
+            return Err(CoreError::NotOptimal {
+                iterations: self.iterations,
+                msg: "no flow between real entries (mass ratio beyond floating-point range?)"
+                    .into(),
+            });
         }
         Ok(work / shipped)
     }
@@ -1558,7 +1542,12 @@ impl Exact1d {
         }
         fn load(dst: &mut Vec<(f64, f64)>, p: &[f64], w: &[f64]) {
             dst.clear();
-            dst.extend(p.iter().zip(w).filter(|(_, &w)| w > 0.0).map(|(&p, &w)| (p, w)));
+            dst.extend(
+                p.iter()
+                    .zip(w)
+                    .filter(|(_, &w)| w > 0.0)
+                    .map(|(&p, &w)| (p, w)),
+            );
             if !dst.windows(2).all(|x| x[0].0 <= x[1].0) {
                 dst.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
             }

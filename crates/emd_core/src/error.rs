@@ -1,5 +1,6 @@
 //! Typed errors of the core. The binding layer maps `InvalidArgument` to `ValueError`
-//! and `NotOptimal` to `RuntimeError`; nothing here knows about Python.
+//! and `NotOptimal` to its own `NotOptimalError` (a `RuntimeError`); nothing here knows about
+//! Python.
 
 use std::fmt;
 
@@ -15,7 +16,10 @@ pub enum CoreError {
 impl CoreError {
     /// Shorthand for [`CoreError::InvalidArgument`].
     pub fn invalid(arg: &'static str, msg: impl Into<String>) -> Self {
-        CoreError::InvalidArgument { arg, msg: msg.into() }
+        CoreError::InvalidArgument {
+            arg,
+            msg: msg.into(),
+        }
     }
 }
 
@@ -24,7 +28,10 @@ impl fmt::Display for CoreError {
         match self {
             CoreError::InvalidArgument { arg, msg } => write!(f, "{arg}: {msg}"),
             CoreError::NotOptimal { iterations, msg } => {
-                write!(f, "EMD solver did not reach optimality after {iterations} iterations: {msg}")
+                write!(
+                    f,
+                    "EMD solver did not reach optimality after {iterations} iterations: {msg}"
+                )
             }
         }
     }
