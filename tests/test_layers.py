@@ -3,7 +3,8 @@
 ``gazeintent.method`` (kernels, classifiers, gesture, pipeline) knows nothing of the world;
 ``gazeintent.adapters`` (detection, sources, ROS messages, robot, recording) may use the method;
 ``gazeintent.apps`` (CLI commands, live loop, demo, evaluation, simulator) may use both. The Rust
-extension ``gazeintent._core`` is below all three. Every import counts, also those inside
+extension ``gazeintent._core`` and the table of optional extras ``gazeintent._extras`` are below
+all three. Every import counts, also those inside
 functions, so a lazy import cannot hide an upward dependency.
 """
 
@@ -15,7 +16,7 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "python" / "gazeintent"
-LAYERS = {"_core": 0, "method": 1, "adapters": 2, "apps": 3}
+LAYERS = {"_core": 0, "_extras": 0, "method": 1, "adapters": 2, "apps": 3}
 
 
 def _module_name(path: Path) -> str:
@@ -57,7 +58,7 @@ SOURCES = sorted(p for p in PKG.rglob("*.py") if p.parent != PKG)
 
 def test_every_module_is_in_a_layer() -> None:
     top = sorted(p.name for p in PKG.glob("*.py"))
-    assert top == ["__init__.py", "__main__.py"], f"modules outside the three layers: {top}"
+    assert top == ["__init__.py", "__main__.py", "_extras.py"], f"modules outside the three layers: {top}"
     for path in SOURCES:
         assert _layer(_module_name(path)) is not None, path
 

@@ -34,6 +34,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from gazeintent._extras import needs
 from gazeintent.method.types import Decision, Detection, Frame, GazeSample, Selection
 
 __all__ = ["RGBA", "Circle", "Polyline", "Label", "Overlay", "COLORS", "build_overlay", "draw_overlay", "annotate",
@@ -227,7 +228,8 @@ def _blend_rect(img: np.ndarray, x0: int, y0: int, x1: int, y1: int, c: RGBA) ->
 
 def draw_overlay(image: np.ndarray, overlay: Overlay) -> np.ndarray:
     """``overlay`` drawn on a copy of the BGR (or grey) ``image``; the input is not modified."""
-    import cv2
+    with needs("drawing the annotated frame"):
+        import cv2
 
     out = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
     font = cv2.FONT_HERSHEY_SIMPLEX
@@ -276,7 +278,8 @@ def annotate(
 
 def gui_available() -> bool:
     """Whether this OpenCV build can open windows (the ``-headless`` wheels cannot)."""
-    import cv2
+    with needs("a video window (--show)"):
+        import cv2
 
     for line in cv2.getBuildInformation().splitlines():
         if line.strip().startswith("GUI:"):
@@ -362,6 +365,11 @@ class VideoSink:
             raise ValueError(f"codec must be 'h264' or 'mp4v', got {codec!r}")
         if path is None and not show:
             raise ValueError("VideoSink needs a path, show=True, or both")
+        # Both fail here, not in the encoder thread: drawing uses OpenCV, MP4 (H.264) PyAV.
+        with needs("the annotated video (--video / --show)"):
+            import cv2  # noqa: F401
+            if path is not None and codec == "h264":
+                import av  # noqa: F401
         self.path = Path(path) if path is not None else None
         self.fps = fps
         self.codec = codec

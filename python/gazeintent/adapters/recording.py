@@ -50,7 +50,12 @@ from pathlib import Path
 from typing import Any, Literal, Union
 
 import numpy as np
-import yaml
+
+from gazeintent._extras import needs, optional
+
+with optional("session bags (rosbag2)") as _deps:
+    import yaml
+    import rosbags  # noqa: F401  -- imported where used; here only to fail early with the extra's name
 
 from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
@@ -243,7 +248,8 @@ class H264Encoder:
     """
 
     def __init__(self, width: int, height: int, crf: int = 23, preset: str = "superfast", gop: int = 300) -> None:
-        import av
+        with needs("H.264 video in session bags (or --bag-video jpeg)"):
+            import av
 
         if width % 2 or height % 2:
             raise ValueError(f"H.264 (4:2:0) needs even frame sizes, got {width}×{height}; record with "
@@ -276,7 +282,8 @@ class H264Decoder:
     """Decodes the access units an :class:`H264Encoder` wrote, in order, to BGR images."""
 
     def __init__(self) -> None:
-        import av
+        with needs("reading the H.264 video of a session bag"):
+            import av
 
         self._ctx = av.CodecContext.create("h264", "r")
         self._ctx.thread_count = 1  # frame threads would delay the output by one frame per thread
@@ -358,8 +365,13 @@ class BagWriter:
             raise ValueError(f"quality for {video} must be in {lo}..{hi}, got {quality!r}")
         if frame_rate is not None and not frame_rate > 0:
             raise ValueError(f"frame_rate must be > 0 Hz (or None for every frame), got {frame_rate!r}")
-        if video == "h264":
-            import av  # noqa: F401  -- fail here, not on the first frame in the recorder thread
+        _deps.check()
+        if frames and video == "h264":  # fail here, not on the first frame in the recorder thread
+            with needs("H.264 video in session bags (or --bag-video jpeg)"):
+                import av  # noqa: F401
+        elif frames:
+            with needs("JPEG frames in session bags"):
+                import cv2  # noqa: F401
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f"{self.path} exists already; bags are never overwritten")
@@ -483,7 +495,8 @@ class BagWriter:
                 msg = s[TOPICS["video"][1]](timestamp=stamp, frame_id=WORLD_FRAME_ID, data=data, format="h264")
                 key = "video"
             else:
-                import cv2
+                with needs("JPEG frames in session bags"):
+                    import cv2
 
                 ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, self.quality])
                 if not ok:
@@ -633,6 +646,7 @@ class BagReader:
         if not (self.path / "metadata.yaml").is_file():
             hint = " (the recording was stopped before its first flush)" if any(self.path.glob(".split*")) else ""
             raise FileNotFoundError(f"{self.path}: not a rosbag2 bag, no metadata.yaml{hint}")
+        _deps.check()
         self.frames = frames
         self.decode = decode
         self._store = make_typestore()
@@ -675,7 +689,8 @@ class BagReader:
                     yield self._frame(_NO_IMAGE, stamp.sec + stamp.nanosec * 1e-9, pending_index)
                     pending_index = None
                 elif key == "frame":
-                    import cv2
+                    with needs("reading the JPEG frames of a session bag"):
+                        import cv2
 
                     img = cv2.imdecode(np.asarray(m.data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
                     if img is None:

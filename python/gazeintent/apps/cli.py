@@ -9,7 +9,8 @@ Bad input never ends in a traceback: options are checked while parsing (the ``ty
 validators of :mod:`gazeintent.apps.cli_args`), a parse error is one line and exit code 2, and an
 error the user can act on that escapes a command (``ValueError``, ``OSError``, ``ImportError``
 or an exception class of gazeintent's own) is printed as ``gazeintent CMD: error: ...``, exit
-code 2. ``--debug`` (before or after the command) or ``GAZEINTENT_DEBUG=1`` shows the traceback
+code 2; a missing optional dependency names its extra (``pip install 'gazeintent[ros]'``, see
+:mod:`gazeintent._extras`). ``--debug`` (before or after the command) or ``GAZEINTENT_DEBUG=1`` shows the traceback
 instead.
 """
 
@@ -20,6 +21,8 @@ import importlib
 import os
 import sys
 from typing import NoReturn
+
+from gazeintent._extras import missing_extra
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -118,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gazeintent {name}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
+        if isinstance(exc, ModuleNotFoundError):  # an optional dependency: name the extra to install
+            exc = missing_extra(exc, f"gazeintent {name}") or exc
         if debug or not _is_user_error(exc):
             raise
         print(f"gazeintent {name}: error: {_one_line(exc)} (--debug shows the traceback)", file=sys.stderr)

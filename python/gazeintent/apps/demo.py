@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from gazeintent._extras import needs
 from gazeintent.apps.cli_args import nonneg_int, output_dir
 from gazeintent.apps.evaluation import kappa, match_selections
 from gazeintent.method.decision import default_classifier
@@ -285,6 +286,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``gazeintent demo``."""
+    # The scene (OpenCV, scikit-image's photographs), kappa (scikit-learn) and scene.png
+    # (matplotlib): say what to install before anything runs. The detector falls back by itself.
+    with needs("gazeintent demo", extra="demo"):
+        import cv2  # noqa: F401
+        import matplotlib  # noqa: F401
+        import skimage  # noqa: F401
+        import sklearn  # noqa: F401
     created = not args.out.exists()  # an interrupted run removes the folder only if it made it
     try:
         s = run_demo(args.out, quick=args.quick, seed=args.seed, use_detector=not args.no_detector, progress=not args.no_progress)

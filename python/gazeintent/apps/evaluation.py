@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from gazeintent._extras import needs
 from gazeintent.apps.cli_args import existing_dir, float_range, nonneg_int, output_dir, positive_int
 from gazeintent.apps.data_paths import DATA_HELP
 from gazeintent.apps.events import EventCounts, classify_events, table_i
@@ -474,6 +475,10 @@ def _real_markdown(res: dict[str, Any]) -> str:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``gazeintent eval``."""
+    with needs("gazeintent eval", extra="opencv,eval"):  # the scene, kappa and the plots: before the first experiment
+        import cv2  # noqa: F401
+        import skimage  # noqa: F401
+        import sklearn  # noqa: F401
     from gazeintent.apps import plots
 
     out: Path = args.out

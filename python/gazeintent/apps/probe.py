@@ -17,16 +17,20 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from cyclonedds._clayer import ddspy_take
-from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
-from cyclonedds.core import InstanceState, Listener, SampleState, ViewState
-from cyclonedds.domain import DomainParticipant
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
-
-from gazeintent.adapters.robot.dds_link import DdsNode, ros_default_qos
-from gazeintent.adapters.robot.link import dds_topic_name
+from gazeintent._extras import optional
 from gazeintent.apps.cli_args import int_range, positive_float
+
+# Imported here but checked where used (_deps.check()), so that --help works without the extra.
+with optional("gazeintent ros-probe") as _deps:
+    from cyclonedds._clayer import ddspy_take
+    from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
+    from cyclonedds.core import InstanceState, Listener, SampleState, ViewState
+    from cyclonedds.domain import DomainParticipant
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+
+    from gazeintent.adapters.robot.dds_link import DdsNode, ros_default_qos
+    from gazeintent.adapters.robot.link import dds_topic_name
 
 __all__ = ["RawCapture", "Endpoint", "discovered_endpoints", "main"]
 
@@ -38,6 +42,7 @@ class RawCapture:
     """
 
     def __init__(self, participant: DomainParticipant, ros_name: str, data_type: type, reliable: bool = True) -> None:
+        _deps.check()
         self.data_type = data_type
         self.samples: list[tuple[float, bytes]] = []
         self._cv = threading.Condition()
@@ -99,6 +104,7 @@ def discovered_endpoints(participant: DomainParticipant, wait_s: float = 1.0, un
     With ``until_topic`` (a DDS topic name like ``rt/joint_states``) it returns as soon as an
     endpoint on that topic has been seen.
     """
+    _deps.check()
     readers = {
         "publication": BuiltinDataReader(participant, BuiltinTopicDcpsPublication),
         "subscription": BuiltinDataReader(participant, BuiltinTopicDcpsSubscription),
@@ -132,6 +138,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``gazeintent ros-probe``: print the discovered endpoints as JSON lines."""
+    _deps.check()
     node = DdsNode(args.domain_id, localhost=args.localhost)  # discovery as every gazeintent DDS participant
     print(f"probe: domain {node.domain_id}, discovery {node.discovery.describe()}", file=sys.stderr, flush=True)
     try:

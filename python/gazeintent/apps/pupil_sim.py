@@ -8,8 +8,7 @@ import argparse
 import math
 import time
 
-import zmq
-
+from gazeintent._extras import needs
 from gazeintent.adapters.sources.standin import PupilCaptureStandIn, synthetic_timeline, timeline_from_recording
 from gazeintent.apps.cli_args import existing_dir, frame_dim, port_or_zero, positive_float
 
@@ -39,6 +38,9 @@ def main(args: argparse.Namespace) -> int:
     """Run the stand-in until ``--duration`` elapses or Ctrl-C."""
     from rich.console import Console
     from rich.markup import escape
+
+    with needs("gazeintent pupil-sim"):
+        import zmq
 
     console = Console(stderr=True)
     size = tuple(args.frame_size)

@@ -21,11 +21,13 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from gazeintent.apps.cli_args import int_range, output_file, positive_float, ros_topic
-from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.link import UR_JOINT_NAMES, LinkTopics
+
+if TYPE_CHECKING:  # the messages need cyclonedds ([ros]); imported where used, so --help needs no extra
+    from gazeintent.adapters.robot import messages as m
 
 __all__ = ["ActiveTrajectory", "RobotSim", "add_arguments", "main"]
 
@@ -58,6 +60,8 @@ class ActiveTrajectory:
 
 def plan(msg: m.JointTrajectory, joint_names: tuple[str, ...], current: tuple[float, ...], now: float) -> ActiveTrajectory:
     """Turn a JointTrajectory into an :class:`ActiveTrajectory`; ``ValueError`` if a controller would reject it."""
+    from gazeintent.adapters.robot import messages as m
+
     unknown = [n for n in msg.joint_names if n not in joint_names]
     if unknown:
         raise ValueError(f"unknown joints {unknown}")
@@ -96,6 +100,7 @@ class RobotSim:
         initial: tuple[float, ...] | None = None, joint_names: tuple[str, ...] = UR_JOINT_NAMES,
         gripper_speed: float = 2.0, trajectory_log: TextIO | None = None, localhost: bool = False,
     ) -> None:
+        from gazeintent.adapters.robot import messages as m
         from gazeintent.adapters.robot.dds_link import DdsNode
 
         if not (math.isfinite(rate_hz) and rate_hz > 0):
@@ -123,6 +128,8 @@ class RobotSim:
         self.node.subscribe(self.topics.gripper_command, m.Float64, self._on_gripper)
 
     def _on_trajectory(self, msg: m.JointTrajectory) -> None:
+        from gazeintent.adapters.robot import messages as m
+
         now = time.time()
         with self._lock:
             current = self._current(now)
@@ -164,6 +171,8 @@ class RobotSim:
 
     def step(self, now: float, dt: float) -> m.JointState:
         """Advance the simulation to ``now`` and return the joint state to publish."""
+        from gazeintent.adapters.robot import messages as m
+
         with self._lock:
             if self._active is not None:
                 self._position, self._velocity = self._active.sample(now)
@@ -189,6 +198,8 @@ class RobotSim:
 
     def run(self, duration_s: float | None = None) -> None:
         """Publish joint states at the sim rate until stopped (or for ``duration_s`` seconds)."""
+        from gazeintent.adapters.robot import messages as m
+
         period = 1.0 / self.rate_hz
         start = time.monotonic()
         next_tick = start

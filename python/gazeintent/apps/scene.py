@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
+from gazeintent._extras import needs
 from gazeintent.method.types import Detection
 
 __all__ = ["SceneObject", "Scene", "PHOTO_OBJECTS", "table_scene", "single_object_scene", "WIDTH", "HEIGHT"]
@@ -95,7 +95,8 @@ class Scene:
 
 
 def _photo(name: str) -> npt.NDArray[np.uint8]:
-    import skimage.data
+    with needs("the built-in scene (its photographs are scikit-image's)"):
+        import skimage.data
 
     rgb = getattr(skimage.data, name)()
     return np.ascontiguousarray(rgb[:, :, ::-1])  # RGB → BGR (OpenCV order)
@@ -103,6 +104,9 @@ def _photo(name: str) -> npt.NDArray[np.uint8]:
 
 def _table(seed: int = 7) -> npt.NDArray[np.uint8]:
     """A light wooden-table colour with smooth, low-contrast grain."""
+    with needs("the built-in scene"):
+        import cv2
+
     rng = np.random.default_rng(seed)
     grain = cv2.GaussianBlur(rng.normal(0, 1, (HEIGHT // 4, WIDTH // 4)).astype(np.float32), (0, 0), 3)
     grain = cv2.resize(grain, (WIDTH, HEIGHT), interpolation=cv2.INTER_CUBIC)
@@ -113,6 +117,9 @@ def _table(seed: int = 7) -> npt.NDArray[np.uint8]:
 
 
 def _place(canvas: np.ndarray, crop: PhotoCrop, x0: int, y0: int, w: int, h: int) -> None:
+    with needs("the built-in scene"):
+        import cv2
+
     src = _photo(crop.photo)[crop.y0 : crop.y1, crop.x0 : crop.x1]
     canvas[y0 : y0 + h, x0 : x0 + w] = cv2.resize(src, (w, h), interpolation=cv2.INTER_AREA)
 

@@ -37,10 +37,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 
+from gazeintent._extras import needs
 from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.apps.scene import HEIGHT, WIDTH, Scene, SceneObject
 from gazeintent.method.types import Detection, EyeEvent, EyeEventKind, Frame, GazeSample
@@ -248,6 +248,9 @@ def object_attention_map(scene: Scene, obj: SceneObject) -> tuple[np.ndarray, np
     key = (id(scene.image), obj.box)
     if key in _ATTN_CACHE:
         return _ATTN_CACHE[key]
+    with needs("the participant simulator"):
+        import cv2
+
     x0, y0, x1, y1 = (int(v) for v in obj.box)
     patch = cv2.cvtColor(scene.image[y0:y1, x0:x1], cv2.COLOR_BGR2GRAY).astype(np.float32)
     gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from sklearn.metrics import cohen_kappa_score
 from tqdm import tqdm
 
+from gazeintent._extras import needs
 from gazeintent.method.baselines.fixation import (
     Fixation,
     FixationParams,
@@ -241,6 +241,9 @@ def lund_fixation_mask(rec: LundRecording, params: FixationParams | None = None)
 def validate_lund(recs: list[LundRecording], params: FixationParams | None = None,
                   progress: bool = True) -> dict[str, dict[str, float | int]]:
     """Cohen's kappa (fixation vs other, per sample) ours–MN, ours–RA and MN–RA, pooled per type."""
+    with needs("validate-fixations' kappa"):
+        from sklearn.metrics import cohen_kappa_score
+
     pooled: dict[str, dict[str, list[np.ndarray]]] = defaultdict(lambda: defaultdict(list))
     for rec in tqdm(recs, desc="Lund 2013", disable=not progress):
         ours = lund_fixation_mask(rec, params)

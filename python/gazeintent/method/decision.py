@@ -72,6 +72,7 @@ from typing import Any
 
 import numpy as np
 
+from gazeintent._extras import needs
 from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.types import (
     Decision,
@@ -463,7 +464,8 @@ def fit_evidence(cues: np.ndarray, positive: np.ndarray, source: str = "", C: fl
     on standardised cues; the weights are mapped back to the cues' own units). ``sample_weight``
     balances data sets of different sizes; the base rate is the weighted one. ``use`` names the
     cues to fit (the others get weight 0: ablations); default all."""
-    from sklearn.linear_model import LogisticRegression
+    with needs("fitting the decision model's evidence"):
+        from sklearn.linear_model import LogisticRegression
 
     X = np.asarray(cues, dtype=np.float64)
     y = np.asarray(positive, dtype=bool)

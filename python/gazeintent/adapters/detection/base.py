@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gazeintent._extras import needs
+
 from gazeintent.adapters.detection.coco import COCO_NAMES, resolve_class_filter
 from gazeintent.method.boxes import box_iou_matrix
 from gazeintent.method.types import Detection
@@ -106,7 +108,8 @@ def letterbox(bgr: np.ndarray, width: int, height: int, fill: float = 0.5) -> tu
     The new size and offsets use darknet's integer arithmetic (``letterbox_image``), so that
     boxes undo exactly as darknet undoes them.
     """
-    import cv2
+    with needs("the detector's letterbox"):
+        import cv2
 
     h, w = bgr.shape[:2]
     if w * height < h * width:  # darknet: if (w/netw < h/neth) – compared without rounding

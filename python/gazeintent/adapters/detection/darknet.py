@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gazeintent._extras import needs
+
 
 __all__ = [
     "CfgSection",
@@ -511,7 +513,8 @@ def convert_darknet(
     width/height. ``names`` is a list of class names or a path to a ``.names`` file; stored in
     the model so the detector labels boxes with them.
     """
-    import onnx
+    with needs("converting darknet models to ONNX"):
+        import onnx
 
     cfg, weights, out = Path(cfg), Path(weights), Path(out)
     if not cfg.is_file():

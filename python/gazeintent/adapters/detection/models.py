@@ -19,6 +19,7 @@ import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
+from gazeintent._extras import needs
 from gazeintent.adapters.detection.coco import COCO_NAMES, DARKNET_ALIASES
 
 __all__ = [
@@ -70,7 +71,8 @@ def model_dir() -> Path:
     env = os.environ.get("GAZEINTENT_MODEL_DIR")
     if env:
         return Path(env).expanduser()
-    from platformdirs import user_cache_dir
+    with needs("the detector's model cache (or set $GAZEINTENT_MODEL_DIR)"):
+        from platformdirs import user_cache_dir
 
     return Path(user_cache_dir("gazeintent")) / "models"
 
@@ -158,6 +160,9 @@ def ensure_default_model(input_size: int = DEFAULT_INPUT_SIZE, progress: bool = 
     the network fails, or when the darknet files are not cached and ``download`` is False.
     """
     from gazeintent.adapters.detection.darknet import convert_darknet
+
+    with needs("the default detector model (fetch-model)"):
+        import onnx  # noqa: F401  -- before any download: the conversion needs it
 
     check_input_size(input_size)
     out = default_model_path(input_size)

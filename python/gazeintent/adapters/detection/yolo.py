@@ -28,6 +28,7 @@ from typing import Literal
 
 import numpy as np
 
+from gazeintent._extras import needs
 from gazeintent.adapters.detection.base import Detector, Letterbox, check_bgr_image, letterbox, nms_class_aware
 from gazeintent.adapters.detection.coco import COCO_NAMES
 from gazeintent.method.types import Detection
@@ -176,7 +177,8 @@ def _check_kind(kind: str, shapes: Sequence[Sequence[int | str | None]], n_class
 
 class _OrtRunner:
     def __init__(self, path: Path, threads: int | None) -> None:
-        import onnxruntime as ort
+        with needs("the YOLO detector on onnxruntime"):
+            import onnxruntime as ort
 
         opts = ort.SessionOptions()
         if threads:
@@ -191,7 +193,8 @@ class _OrtRunner:
 
 class _CvRunner:
     def __init__(self, path: Path, output_names: list[str]) -> None:
-        import cv2
+        with needs("the YOLO detector on OpenCV DNN"):
+            import cv2
 
         self.net = cv2.dnn.readNetFromONNX(str(path))
         self.output_names = output_names
@@ -233,7 +236,9 @@ class YoloOnnx(Detector):
         threads: int | None = None,
         letterbox_fill: float | None = None,
     ) -> None:
-        import onnx
+        with needs("the YOLO detector (YoloOnnx)"):
+            import onnx
+            import cv2  # noqa: F401  -- the letterbox; fail here, not on the first frame
 
         path = Path(model_path)
         if not path.is_file():

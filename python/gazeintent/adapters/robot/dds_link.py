@@ -27,12 +27,15 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 from xml.sax.saxutils import quoteattr
 
-from cyclonedds.core import DDSException, Listener, Policy, Qos
-from cyclonedds.domain import Domain, DomainParticipant
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
-from cyclonedds.util import duration
+from gazeintent._extras import needs
+
+with needs("the DDS robot link (--robot dds, robot-sim, ros-probe)"):
+    from cyclonedds.core import DDSException, Listener, Policy, Qos
+    from cyclonedds.domain import Domain, DomainParticipant
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+    from cyclonedds.util import duration
 
 from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.link import (

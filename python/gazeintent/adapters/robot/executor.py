@@ -28,9 +28,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from gazeintent.adapters.robot import messages as m
 from gazeintent.adapters.robot.config import (
     PickConfig,
     PickConfigError,
@@ -40,6 +39,9 @@ from gazeintent.adapters.robot.config import (
 )
 from gazeintent.adapters.robot.link import LinkError, RobotLink
 from gazeintent.method.types import Detection, Selection
+
+if TYPE_CHECKING:  # the messages need cyclonedds ([ros]); a RobotLink has checked they import
+    from gazeintent.adapters.robot import messages as m
 
 __all__ = ["PickStatus", "PickResult", "PickExecutor", "build_trajectory", "hold_trajectory"]
 
@@ -85,6 +87,8 @@ class PickResult:
 
 def build_trajectory(joint_names: Sequence[str], waypoints: Sequence[Waypoint], frame_id: str = "") -> m.JointTrajectory:
     """A JointTrajectory with positions only; a zero header stamp means "start on receipt" (ROS JTC)."""
+    from gazeintent.adapters.robot import messages as m
+
     return m.JointTrajectory(
         header=m.Header(stamp=m.Time(0, 0), frame_id=frame_id),
         joint_names=list(joint_names),

@@ -22,10 +22,12 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from gazeintent.adapters.robot import messages as m
 from gazeintent.method.types import Decision, Detection, Selection
+
+if TYPE_CHECKING:  # the messages need cyclonedds ([ros]); imported where a message is built
+    from gazeintent.adapters.robot import messages as m
 
 __all__ = [
     "UR_JOINT_NAMES",
@@ -160,6 +162,8 @@ def selection_detection(
 
     The box is the selected object's box when ``detection`` is given, else empty (size 0).
     """
+    from gazeintent.adapters.robot import messages as m
+
     bbox = m.BoundingBox2D()
     if detection is not None:
         cx, cy = detection.center
@@ -197,7 +201,7 @@ def decision_json(decision: Decision) -> str:
     )
 
 
-JointStateCallback = Callable[[m.JointState], None]
+JointStateCallback = Callable[["m.JointState"], None]
 DetectionCallback = Callable[[Any, list[Detection] | None], None]
 FloatCallback = Callable[[float], None]
 
@@ -212,6 +216,9 @@ class RobotLink(abc.ABC):
     backend: str = "abstract"
 
     def __init__(self, topics: LinkTopics | None = None) -> None:
+        # Every link sends ROS messages, which need cyclonedds: fail here, not on the first publish.
+        from gazeintent.adapters.robot import messages  # noqa: F401
+
         self.topics = topics or LinkTopics()
 
     # publishing ---------------------------------------------------------------------------------
@@ -227,15 +234,21 @@ class RobotLink(abc.ABC):
 
     def publish_gripper(self, value: float) -> None:
         """Send a gripper command (std_msgs/Float64) on the gripper command topic."""
+        from gazeintent.adapters.robot import messages as m
+
         self._publish(self.topics.gripper_command, m.Float64(float(value)))
 
     def publish_selection(self, selection: Selection, detection: Detection | None = None) -> None:
         """Publish a confirmed selection as std_msgs/String (JSON) and vision_msgs/Detection2D."""
+        from gazeintent.adapters.robot import messages as m
+
         self._publish(self.topics.selection, m.String(selection_json(selection)))
         self._publish(self.topics.selection_detection, selection_detection(selection, detection, self.frame_id))
 
     def publish_decision(self, decision: Decision) -> None:
         """Publish one decision of the intent stream as std_msgs/String (JSON)."""
+        from gazeintent.adapters.robot import messages as m
+
         self._publish(self.topics.decision, m.String(decision_json(decision)))
 
     # receiving ----------------------------------------------------------------------------------

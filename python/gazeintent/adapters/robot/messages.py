@@ -20,9 +20,12 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
-from cyclonedds.idl import IdlStruct
-from cyclonedds.idl import types as t
+from gazeintent._extras import needs
 from gazeintent.adapters.ros_messages import MSG_DEFS
+
+with needs("the ROS 2 robot link and its messages (--robot, --picks, robot-sim)"):
+    from cyclonedds.idl import IdlStruct
+    from cyclonedds.idl import types as t
 
 __all__ = [
     "Time",

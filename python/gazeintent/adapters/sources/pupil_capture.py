@@ -55,9 +55,14 @@ import time
 from dataclasses import replace
 from typing import Any
 
-import msgpack
 import numpy as np
-import zmq
+
+from gazeintent._extras import needs
+from gazeintent._extras import optional
+
+with optional("the Pupil Capture source (--source pupil)") as _deps:
+    import msgpack
+    import zmq
 
 from gazeintent.adapters.sources.base import (
     ClockEpoch,
@@ -136,7 +141,8 @@ def decode_frame(payload: dict[str, Any], data: bytes) -> Frame:
     Formats: ``jpeg`` (cv2.imdecode), ``bgr`` (H·W·3 bytes), ``gray`` (H·W bytes), ``yuv``
     (planar 4:2:2 as Pupil's ``yuv_buffer``, H·W·2 bytes, or I420, H·W·3/2 bytes).
     """
-    import cv2
+    with needs("decoding Pupil Capture's world frames"):
+        import cv2
 
     w = int(_number(payload, "width"))
     h = int(_number(payload, "height"))
@@ -262,6 +268,7 @@ class PupilCapture(GazeSource):
         queue_size: int = 2048,
         threaded: bool = False,
     ) -> None:
+        _deps.check()
         if not topics:
             raise ValueError("topics must name at least one backbone topic")
         if frame_size is None and not any("frame.world".startswith(t) or t.startswith("frame") for t in topics):

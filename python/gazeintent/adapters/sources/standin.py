@@ -38,9 +38,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import msgpack
 import numpy as np
-import zmq
+
+from gazeintent._extras import needs
+from gazeintent._extras import optional
+
+with optional("the Pupil Capture stand-in (pupil-sim)") as _deps:
+    import msgpack
+    import zmq
 
 
 __all__ = ["TimelineEvent", "PupilCaptureStandIn", "timeline_from_recording", "timeline_from_samples",
@@ -242,6 +247,7 @@ class PupilCaptureStandIn:
         wait_for_subscriber: bool = False,
         on_publish: Callable[[str, dict[str, Any], float], None] | None = None,
     ) -> None:
+        _deps.check()
         if not timeline:
             raise ValueError("empty timeline: nothing to stream")
         if frame_format not in ("jpeg", "bgr", "gray"):
@@ -425,7 +431,8 @@ class PupilCaptureStandIn:
         return "Unknown command."
 
     def _encode(self, image: np.ndarray) -> tuple[bytes, int, int]:
-        import cv2
+        with needs("the stand-in's world frames"):
+            import cv2
 
         h, w = image.shape[:2]
         if self.frame_format == "jpeg":
