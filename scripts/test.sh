@@ -5,20 +5,21 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # The version the bit-identity tests were made against (cv2.saliency's output is compared bit for
-# bit with the Rust kernel); the package depends on opencv-python-headless of the same version.
+# bit with the Rust kernel). The exact pin lives here only: the package itself requires no OpenCV
+# (any >= 4.8 works; its [opencv] extra, part of [all] and [test], names opencv-python-headless>=4.8).
 OPENCV_VERSION=5.1.0.95
 PY=${PYTHON:-python3}
 PIP=("$PY" -m pip --disable-pip-version-check)
 
-echo "== installing gazeintent (Rust extension built by maturin) and the test dependencies"
+echo "== installing gazeintent (Rust extension built by maturin) with every extra and the test dependencies"
 "${PIP[@]}" install --quiet -e '.[test]'
 
 # The tests also need cv2.saliency, which only the contrib build of OpenCV has. Every OpenCV
 # distribution installs into the same cv2/ folder, so two of them overwrite each other's files.
-# The set-up that pip accepts (pip check stays clean) and that keeps the package's own dependency:
-# opencv-python-headless (what gazeintent requires) stays installed, and the contrib build of the
-# SAME version is installed over its cv2/ files with --no-deps; contrib has every module the
-# headless build has, plus the extra ones.
+# The set-up that pip accepts (pip check stays clean) and that keeps the [opencv] extra's
+# requirement met: opencv-python-headless stays installed, and the contrib build of the SAME
+# version is installed over its cv2/ files with --no-deps; contrib has every module the headless
+# build has, plus the extra ones.
 opencv_dists() { "${PIP[@]}" list --format=freeze 2>/dev/null | grep -i '^opencv-' || true; }
 opencv_ready() {
     "$PY" - "$OPENCV_VERSION" <<'EOF'
@@ -43,7 +44,7 @@ else
     echo "   Why: the tests compare the Rust saliency kernel bit for bit with cv2.saliency, which only"
     echo "   opencv-contrib-python-headless has, and all OpenCV packages share one cv2/ folder."
     echo "   About to: uninstall every OpenCV package above (clean cv2/ folder), reinstall"
-    echo "   opencv-python-headless==${OPENCV_VERSION} (gazeintent's dependency), then install"
+    echo "   opencv-python-headless==${OPENCV_VERSION} (what gazeintent[opencv] names), then install"
     echo "   opencv-contrib-python-headless==${OPENCV_VERSION} over its cv2/ files (--no-deps; same version,"
     echo "   a superset of its modules)."
     echo "   To undo later: pip uninstall -y opencv-contrib-python-headless && pip install --force-reinstall --no-deps opencv-python-headless==${OPENCV_VERSION}"

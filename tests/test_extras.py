@@ -18,7 +18,6 @@ import tomllib
 from pathlib import Path
 
 import pytest
-
 from gazeintent import _extras
 from gazeintent._extras import MODULE_EXTRA, MissingExtraError, needs, optional
 from gazeintent.apps.cli import COMMANDS
@@ -92,17 +91,14 @@ def test_each_modules_extra_lists_it_and_opencv_only_in_the_opencv_extras() -> N
 
 def test_needs_names_the_extra_and_passes_other_errors_through(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "cyclonedds", None)  # as if not installed
-    with pytest.raises(MissingExtraError) as e:
-        with needs("the DDS robot link"):
-            import cyclonedds  # noqa: F401
+    with pytest.raises(MissingExtraError) as e, needs("the DDS robot link"):
+        import cyclonedds
     assert isinstance(e.value, ModuleNotFoundError) and e.value.name == "cyclonedds" and e.value.extra == "ros"
     assert str(e.value).startswith("the DDS robot link needs the optional extra: pip install 'gazeintent[ros]'")
-    with pytest.raises(MissingExtraError, match=r"gazeintent\[demo\]"):
-        with needs("gazeintent demo", extra="demo"):
-            import cyclonedds  # noqa: F401,F811
-    with pytest.raises(ModuleNotFoundError) as e2:  # not an optional dependency: unchanged
-        with needs("x"):
-            import gazeintent_no_such_module  # type: ignore[import-not-found]  # noqa: F401
+    with pytest.raises(MissingExtraError, match=r"gazeintent\[demo\]"), needs("gazeintent demo", extra="demo"):
+        import cyclonedds  # noqa: F401
+    with pytest.raises(ModuleNotFoundError) as e2, needs("x"):  # not an optional dependency: unchanged
+        import gazeintent_no_such_module  # type: ignore[import-not-found]  # noqa: F401
     assert not isinstance(e2.value, MissingExtraError)
 
 
@@ -110,6 +106,7 @@ def test_optional_defers_the_error_to_check(monkeypatch: pytest.MonkeyPatch) -> 
     monkeypatch.setitem(sys.modules, "zmq", None)
     with optional("the Pupil Capture source") as deps:
         import json as _json  # noqa: F401  (imported before the missing one: bound)
+
         import zmq  # noqa: F401
     assert not deps.available
     for _ in range(2):  # a fresh exception each time
@@ -138,7 +135,7 @@ sys.meta_path.insert(0, Block())
 
 def _core_only(code: str, *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-c", _CORE_ONLY + code, *args], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT)
+                          timeout=300, cwd=ROOT, check=False)
 
 
 def test_the_method_layer_runs_with_the_core_alone() -> None:
