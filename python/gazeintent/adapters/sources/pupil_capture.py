@@ -57,8 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from gazeintent._extras import needs
-from gazeintent._extras import optional
+from gazeintent._extras import needs, optional
 
 with optional("the Pupil Capture source (--source pupil)") as _deps:
     import msgpack

@@ -40,8 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from gazeintent._extras import needs
-from gazeintent._extras import optional
+from gazeintent._extras import needs, optional
 
 with optional("the Pupil Capture stand-in (pupil-sim)") as _deps:
     import msgpack
