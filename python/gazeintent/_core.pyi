@@ -107,7 +107,6 @@ def signature(
     Raises ValueError on empty input, NaN/inf, or ``bin_width <= 0``.
     """
 
-# A stub's overloads have no implementation signature; the docstring sits on the first one.
 @overload
 def emd(
     pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
@@ -132,11 +131,6 @@ def emd(  # return_flow not known statically
     differing by more than 1e6×; TypeError on unsupported dtypes (integer and float16/float32
     arrays and lists are converted); NotOptimalError if optimality could not be proven.
     """
-@overload
-def emd(
-    pos_a: _ArrayIn | None, w_a: _ArrayIn, pos_b: _ArrayIn | None, w_b: _ArrayIn, *,
-    cost: _ArrayIn | None = None, return_flow: Literal[True],
-) -> tuple[float, _F]: ...
 
 def emd_1d(pos_a: _ArrayIn, w_a: _ArrayIn, pos_b: _ArrayIn, w_b: _ArrayIn) -> float:
     """Exact 1-D EMD of equal-mass signatures (L1 distance between the CDFs / mass).

@@ -30,9 +30,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sklearn.metrics import cohen_kappa_score
 from tqdm import tqdm
 
+from gazeintent._extras import needs
 from gazeintent.apps.cli_args import existing_dir, output_dir, positive_int
 from gazeintent.apps.data_paths import DATA_HELP, data_dir
 from gazeintent.method.baselines.fixation import (
@@ -244,6 +244,9 @@ def lund_fixation_mask(rec: LundRecording, params: FixationParams | None = None)
 def validate_lund(recs: list[LundRecording], params: FixationParams | None = None,
                   progress: bool = True) -> dict[str, dict[str, float | int]]:
     """Cohen's kappa (fixation vs other, per sample) ours–MN, ours–RA and MN–RA, pooled per type."""
+    with needs("validate-fixations' kappa"):
+        from sklearn.metrics import cohen_kappa_score
+
     pooled: dict[str, dict[str, list[np.ndarray]]] = defaultdict(lambda: defaultdict(list))
     for rec in tqdm(recs, desc="Lund 2013", disable=not progress):
         ours = lund_fixation_mask(rec, params)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import os
 
 from gazeintent.adapters.robot.config import PickConfig, PickConfigError, load_pick_config, parse_pick_config
-from gazeintent.adapters.robot.dds_link import DdsLink
 from gazeintent.adapters.robot.executor import PickExecutor, PickResult, PickStatus
 from gazeintent.adapters.robot.link import (
     BACKENDS,
@@ -78,4 +77,8 @@ def make_link(
         from gazeintent.adapters.robot.rclpy_link import RclpyLink
 
         return RclpyLink(topics, domain_id=domain_id, node_name=node_name)
+    # Here, not at the top: the DDS backend needs cyclonedds (the [ros] extra), and importing the
+    # package (for the pick config, say) must not.
+    from gazeintent.adapters.robot.dds_link import DdsLink
+
     return DdsLink(topics, domain_id=domain_id, localhost=localhost)

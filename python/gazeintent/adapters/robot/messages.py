@@ -16,7 +16,13 @@ from __future__ import annotations
 import math
 import time
 
+from gazeintent._extras import needs
 from gazeintent.adapters.ros_messages import DdsMessage, dds_class, dds_type_name, ros_type_name, to_rosbags
+
+# The structs below are built at import from the typestore: a missing [ros] extra is one clear line.
+with needs("the ROS 2 robot link and its messages (--robot, --picks, robot-sim)"):
+    import cyclonedds.idl  # noqa: F401
+    import rosbags.typesys  # noqa: F401
 
 __all__ = [
     "Message",
