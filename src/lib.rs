@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 
 mod emd;
 mod errors;
+mod gazeemd;
 mod saliency;
 
 #[pymodule]
@@ -14,5 +15,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     saliency::register(m)?;
     emd::register(m)?;
+    gazeemd::register(m)?;
     Ok(())
 }

@@ -19,6 +19,6 @@ def test_the_stub_declares_exactly_the_extensions_functions() -> None:
     """_core.pyi is hand-written: it must name what the built extension has, no more, no less
     (stubtest checks the signatures too, where mypy is installed)."""
     stub = ast.parse((Path(gazeintent.__file__).parent / "_core.pyi").read_text())
-    declared = {n.name for n in stub.body if isinstance(n, ast.FunctionDef)}
+    declared = {n.name for n in stub.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
     built = {n for n in dir(core) if not n.startswith("_") and callable(getattr(core, n))}
     assert declared == built

@@ -8,16 +8,19 @@ re-exported here. The Python layer holds I/O, state machines, orchestration and 
 from __future__ import annotations
 
 from gazeintent._core import (  # the kernel API, documented in _core.pyi
+    RadialEmd,
     __version__,
     bhattacharyya,
     emd,
     emd_1d,
     emd_1d_batch,
     emd_batch,
+    hypothetic_gaze_batch,
     kl_divergence,
     nearest,
     sample_hypothetic_gaze,
     saliency_vsf,
+    seed_sequence_state,
     signature,
 )
 from gazeintent.classifiers import make_classifier
@@ -48,6 +51,9 @@ __all__ = [
     "kl_divergence",
     "bhattacharyya",
     "nearest",
+    "hypothetic_gaze_batch",
+    "RadialEmd",
+    "seed_sequence_state",
     # the Python layer
     "GazeEMD",
     "GazeEMDConfig",

@@ -137,3 +137,47 @@ def nearest(
     measure="emd": exact 1-D form for 1-D equal masses, simplex otherwise; "kl"/"bhattacharyya":
     weights are aligned histograms (positions ignored, may be None)."""
 
+
+# ---------------------------------------------------------------- GazeEMD's fast paths
+# (RadialEmd, hypothetic_gaze_batch, seed_sequence_state)
+
+class RadialEmd:
+    """The hypotheses of N objects for GazeEMD's radial EMD, ready for per-sample distances.
+
+    centres (N, 2) box centres (x, y); scales (N,) positive divisors of the distances (box
+    diagonals, or 1 for pixels); h_pos (N, k) each object's hypothetic bin centres
+    ``(floor(r / scale / bin_width) + 0.5) · bin_width``; all float64. ValueError for
+    mismatched shapes, non-finite values, a scale or bin width that is not positive.
+    """
+
+    def __init__(
+        self,
+        centres: npt.NDArray[np.float64],
+        scales: npt.NDArray[np.float64],
+        h_pos: npt.NDArray[np.float64],
+        bin_width: float,
+    ) -> None: ...
+    def __len__(self) -> int: ...
+    def distances(self, points: npt.NDArray[np.float64]) -> list[float]:
+        """The radial EMD of the gaze window ``points`` (n, 2) float64, n ≥ 1, to every object:
+        bit-for-bit ``emd_1d_batch`` on the bin centres of each object's distances. The GIL is
+        kept (a few µs of work) unless points × objects exceeds 16384."""
+
+def hypothetic_gaze_batch(
+    frame: npt.NDArray[np.uint8],
+    crops: Sequence[tuple[int, int, int, int]],
+    l: int,
+    k: int,
+    seeds: Sequence[int],
+) -> tuple[npt.NDArray[np.float64], list[bool]]:
+    """``sample_hypothetic_gaze(saliency_vsf(frame[y0:y1, x0:x1]), min(l, pixels), k, seed)``
+    for every crop ``(x0, y0, x1, y1)`` with its ``seeds[i]``, in one call (GIL released once).
+
+    Returns ``(points, drawn)``: points (N, k, 2) float64 (x, y) within each patch; ``drawn[i]``
+    False for a flat patch (all saliency values equal), whose rows are zeros. ValueError for a
+    crop that is empty or leaves the frame and for the two kernels' errors (e.g. k larger than a
+    patch's pixel count)."""
+
+def seed_sequence_state(entropy: Sequence[int], n_words: int = 1) -> list[int]:
+    """``numpy.random.SeedSequence(entropy).generate_state(n_words).tolist()`` (32-bit words)
+    for non-negative integers below 2**128 (OverflowError beyond: use numpy)."""

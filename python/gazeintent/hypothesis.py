@@ -19,16 +19,25 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from gazeintent import _core
 from gazeintent.types import Detection
 
-__all__ = ["kernel", "Hypothesis", "HypothesisCache", "crop_box", "compute_hypothesis", "validate_frame"]
+__all__ = [
+    "kernel",
+    "Hypothesis",
+    "HypothesisCache",
+    "crop_box",
+    "compute_hypothesis",
+    "compute_hypotheses",
+    "validate_frame",
+]
 
 log = logging.getLogger(__name__)
 
@@ -126,6 +135,51 @@ def compute_hypothesis(frame: np.ndarray, det: Detection, l: int, k: int, seed: 
     )
 
 
+def compute_hypotheses(frame: np.ndarray, dets: Sequence[Detection], l: int, k: int,
+                       seeds: Sequence[int]) -> list[Hypothesis | None]:
+    """:func:`compute_hypothesis` of several boxes of one frame (``seeds[i]`` for ``dets[i]``):
+    the same hypotheses, with the saliency and the sampling of all boxes in one kernel call
+    (``hypothetic_gaze_batch``, the GIL released once) instead of two calls and a numpy pass
+    per box. Falls back to box-by-box calls when the extension lacks the batch kernel."""
+    import gazeintent
+
+    batch = getattr(gazeintent, "hypothetic_gaze_batch", None)
+    if batch is None:
+        return [compute_hypothesis(frame, d, l, k, s) for d, s in zip(dets, seeds)]
+    out: list[Hypothesis | None] = [None] * len(dets)
+    crops = [crop_box(frame.shape, d) for d in dets]
+    todo = [i for i, c in enumerate(crops) if c is not None]
+    if not todo:
+        return out
+    k = int(k)
+    pts, drawn = batch(frame, [crops[i] for i in todo], int(l), k, [int(seeds[i]) for i in todo])
+    shift = np.empty((len(todo), 1, 2))
+    centres = []
+    for j, i in enumerate(todo):
+        x0, y0, x1, y1 = crops[i]  # type: ignore[misc]
+        if not drawn[j]:
+            # Flat patch: every pixel equally likely (as compute_hypothesis does).
+            rng = np.random.default_rng(seeds[i])
+            pts[j] = np.stack([rng.uniform(0, x1 - x0, k), rng.uniform(0, y1 - y0, k)], axis=1)
+        cx, cy = dets[i].center
+        centres.append((cx, cy))
+        shift[j, 0, 0] = x0 - cx
+        shift[j, 0, 1] = y0 - cy
+    # The same element-wise operations as compute_hypothesis, on all boxes at once.
+    offsets = pts + shift
+    radial = np.hypot(offsets[..., 0], offsets[..., 1])
+    for j, i in enumerate(todo):
+        det = dets[i]
+        out[i] = Hypothesis(
+            box=(det.x0, det.y0, det.x1, det.y1),
+            center=centres[j],
+            offsets=offsets[j],
+            radial=radial[j],
+            diagonal=max(math.hypot(det.width, det.height), 1e-9),
+        )
+    return out
+
+
 def _box_close(a: tuple[float, float, float, float], det: Detection, tol: float) -> bool:
     return (
         abs(a[0] - det.x0) <= tol
@@ -165,6 +219,57 @@ class HypothesisCache:
         with self._lock:
             return self._get(track_id, det, frame)
 
+    def get_many(self, track_ids: Sequence[int], dets: Sequence[Detection],
+                 frame: np.ndarray | None) -> list[Hypothesis | None]:
+        """:meth:`get` of every ``(track_ids[i], dets[i])``, with the boxes that need a new
+        hypothesis computed in one batch (:func:`compute_hypotheses`). Same results, counters
+        and warnings as calling :meth:`get` in order; thread-safe."""
+        with self._lock:
+            if frame is None or len(set(track_ids)) != len(track_ids):
+                return [self._get(t, d, frame) for t, d in zip(track_ids, dets)]
+            out: list[Hypothesis | None] = []
+            todo: list[int] = []
+            for j, (tid, det) in enumerate(zip(track_ids, dets)):
+                box = self._boxes.get(tid)
+                if box is not None and _box_close(box, det, self.box_tolerance) and tid not in self._stale:
+                    out.append(self._entries[tid])
+                else:
+                    out.append(None)
+                    todo.append(j)
+            if not todo:
+                return out
+            seeds = []
+            for j in todo:
+                tid = track_ids[j]
+                self._stale.discard(tid)
+                n = self._recomputes.get(tid, 0)
+                self._recomputes[tid] = n + 1
+                seeds.append(self._seed(tid, n))
+            self.saliency_calls += len(todo)
+            hyps = compute_hypotheses(frame, [dets[j] for j in todo], self.l, self.k, seeds)
+            for j, hyp in zip(todo, hyps):
+                tid, det = track_ids[j], dets[j]
+                if hyp is None:
+                    self._warn(tid, f"box ({det.x0:.1f},{det.y0:.1f},{det.x1:.1f},{det.y1:.1f}) is empty "
+                               f"or outside the {frame.shape[1]}x{frame.shape[0]} frame; distance inf")
+                self._entries[tid] = hyp
+                self._boxes[tid] = (det.x0, det.y0, det.x1, det.y1)
+                self.version += 1
+                out[j] = hyp
+            return out
+
+    def _seed(self, track_id: int, n: int) -> int:
+        """A distinct, reproducible stream per (seed, track, recomputation): the first word of
+        ``numpy.random.SeedSequence([seed, track_id & 0xFFFFFFFF, n])``, from the kernel
+        ``seed_sequence_state`` (the same words, without numpy's per-call object) when built."""
+        entropy = [self.seed, track_id & 0xFFFFFFFF, n]
+        if _seed_words is not None and self.seed >= 0:
+            try:
+                return int(_seed_words(entropy)[0])
+            except OverflowError:  # a seed of 2**128 or more: numpy takes any size
+                pass
+        return int(np.random.SeedSequence(entropy).generate_state(1)[0])
+
     def _get(self, track_id: int, det: Detection, frame: np.ndarray | None) -> Hypothesis | None:
         """The hypothesis of ``track_id`` for box ``det``.
 
@@ -194,8 +299,7 @@ class HypothesisCache:
             self._stale.discard(track_id)
             n = self._recomputes.get(track_id, 0)
             self._recomputes[track_id] = n + 1
-            # A distinct, reproducible stream per (seed, track, recomputation).
-            seed = int(np.random.SeedSequence([self.seed, track_id & 0xFFFFFFFF, n]).generate_state(1)[0])
+            seed = self._seed(track_id, n)
             self.saliency_calls += 1
             hyp = compute_hypothesis(frame, det, self.l, self.k, seed)
             if hyp is None:
@@ -224,3 +328,7 @@ class HypothesisCache:
             self._warned.discard(tid)
             self._stale.discard(tid)
             self.version += 1
+
+
+# numpy's SeedSequence words (None with an extension built before the kernel existed).
+_seed_words: Callable[..., list[int]] | None = getattr(_core, "seed_sequence_state", None)

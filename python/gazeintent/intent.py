@@ -121,6 +121,14 @@ def _check_kind(measure: str, signature: str) -> None:
         raise ValueError(f"signature must be 'radial' or '2d', got {signature!r}")
 
 
+def _argmin(values: list[float]) -> int:
+    """numpy's argmin of a non-empty list of floats without an array: the first smallest value,
+    or the first NaN if there is one (no distance is -inf, so a NaN shows in the sum)."""
+    if math.isnan(sum(values)):
+        return next(i for i, v in enumerate(values) if math.isnan(v))
+    return values.index(min(values))
+
+
 # The paper's EMD with radial signatures: the defaults of GazeEMD().
 DEFAULTS = GazeEMDConfig()
 
@@ -194,6 +202,15 @@ class GazeEMD:
         self._hyps: list[Hypothesis | None] | None = None
         self._id_set: set[int] = set()
         self._w_g: dict[tuple[int, int], np.ndarray] = {}
+        # The fused per-sample kernel of the paper's radial EMD (None: another measure or
+        # signature, or an extension built before it existed), and what it was built from.
+        self._fused: Callable[..., Any] | None = None
+        if config.measure == "emd" and config.signature == "radial":
+            import gazeintent
+
+            self._fused = getattr(gazeintent, "RadialEmd", None)
+        self._fused_src: list[Hypothesis | None] | None = None
+        self._fused_kernel: tuple[Any, list[int] | None] | None = None
 
     # The parameters, read from the configuration (one source of truth).
     @property
@@ -288,15 +305,16 @@ class GazeEMD:
         if frame is None and detections is None and self._hyps is not None:
             hyps = self._hyps  # nothing changed since the last call: the per-sample hot path
         else:
-            hyps = [self.cache.get(tid, det, frame) for tid, det in zip(self._ids, self._detections)]
+            hyps = self.cache.get_many(self._ids, self._detections, frame)
             self._hyps = hyps
-        dist = self._distances(hyps)
-        i = int(np.argmin(dist))
-        target = self._ids[i] if dist[i] <= self.config.threshold else None
+        dist = self._distance_list(hyps)
+        i = _argmin(dist)
+        best = dist[i]
+        target = self._ids[i] if best <= self.config.threshold else None
         return Decision(
             timestamp=ts,
             target=target,
-            distances=dict(zip(self._ids, dist.tolist())),
+            distances=dict(zip(self._ids, dist)),
             method=method,
             label=self._detections[i].label if target is not None else None,
         )
@@ -308,12 +326,12 @@ class GazeEMD:
         thread-safe; objects are named by ``track_id`` (or list index) as in :meth:`update`."""
         image = frame.image if isinstance(frame, Frame) else frame
         validate_frame(image)
-        for i, d in enumerate(detections):
-            self.cache.get(d.track_id if d.track_id is not None else i, d, image)
+        self.cache.get_many([d.track_id if d.track_id is not None else i for i, d in enumerate(detections)],
+                            list(detections), image)
 
     def distances(self, hyps: Sequence[Hypothesis | None]) -> np.ndarray:
         """Distances of the current window to the given hypotheses (inf where None)."""
-        return self._distances(list(hyps))
+        return np.asarray(self._distance_list(list(hyps)), dtype=np.float64)
 
     @property
     def dropped(self) -> dict[str, int]:
@@ -321,6 +339,37 @@ class GazeEMD:
         return dict(self.window.dropped)
 
     # ------------------------------------------------------------------ internals
+    def _distance_list(self, hyps: list[Hypothesis | None]) -> list[float]:
+        """The distances of :meth:`_distances` as a list, by the fused kernel where it applies
+        (the paper's radial EMD: one ``RadialEmd.distances`` call for all objects, bit-for-bit
+        the per-object numpy computation of :meth:`_radial`)."""
+        if self._fused is None or self.window.count == 0:
+            return self._distances(hyps).tolist()
+        if hyps is not self._fused_src:
+            self._fused_src = hyps
+            self._fused_kernel = self._fused_for(hyps)
+        fk = self._fused_kernel
+        if fk is None:
+            return [math.inf] * len(hyps)
+        kern, valid = fk
+        vals = kern.distances(self.window.points())
+        if valid is None:
+            return vals  # type: ignore[no-any-return]
+        out = [math.inf] * len(hyps)
+        for i, v in zip(valid, vals):
+            out[i] = v
+        return out
+
+    def _fused_for(self, hyps: list[Hypothesis | None]) -> tuple[Any, list[int] | None] | None:
+        """The ``RadialEmd`` of the valid hypotheses among ``hyps`` and their indices (None: all
+        valid), or None when none is valid. Built from :meth:`_stacked`'s arrays."""
+        valid = [i for i, h in enumerate(hyps) if h is not None]
+        if not valid:
+            return None
+        centres, scales, _, h_pos = self._stacked([hyps[i] for i in valid])  # type: ignore[misc]
+        kern = self._fused(centres, scales, h_pos, self.config.bin_width)
+        return kern, (None if len(valid) == len(hyps) else valid)
+
     def _distances(self, hyps: list[Hypothesis | None]) -> np.ndarray:
         n_obj = len(hyps)
         out = np.full(n_obj, math.inf)

@@ -6,9 +6,12 @@
 pub mod divergence;
 pub mod emd;
 pub mod error;
+pub mod hypotheses;
 pub mod nn;
+pub mod radial;
 pub mod saliency;
 pub mod sampling;
+pub mod seed_sequence;
 pub mod signature;
 
 pub use error::{CoreError, Result};
