@@ -361,14 +361,18 @@ class GazeFilter:
         smoothed gaze (sx, sy), both in pixels with the recalibration already applied."""
         p = self.params
         cap, ecap, tol = p.angle_cap, p.emd_cap, p.tolerance_deg
+        hypot = math.hypot
         rows = []
+        # ``cap if cap < a else a`` is min(a, cap) exactly (NaN included), without the call.
         for (x0, y0, x1, y1), (kx, ky), e in zip(geom.boxes, geom.scale, emd):
             dx = x0 - gx if gx < x0 else (gx - x1 if gx > x1 else 0.0)
             dy = y0 - gy if gy < y0 else (gy - y1 if gy > y1 else 0.0)
-            a_now = min(math.hypot(dx * kx, dy * ky), cap)
+            a_now = hypot(dx * kx, dy * ky)
+            a_now = cap if cap < a_now else a_now
             dx = x0 - sx if sx < x0 else (sx - x1 if sx > x1 else 0.0)
             dy = y0 - sy if sy < y0 else (sy - y1 if sy > y1 else 0.0)
-            a_s = min(math.hypot(dx * kx, dy * ky), cap)
+            a_s = hypot(dx * kx, dy * ky)
+            a_s = cap if cap < a_s else a_s
             ee = e if e < ecap else ecap  # inf and NaN-free: inf < cap is False
             rows.append((a_now, a_s, a_s - tol if a_s > tol else 0.0, ee))
         return rows
@@ -377,16 +381,25 @@ class GazeFilter:
         """One gaze sample: transition over the time since the previous one, then (for a usable
         sample) the evidence of every object. Returns the state of highest posterior."""
         p = self.params
-        self._adopt(s.geometry)
+        if s.geometry is not self._geom:
+            self._adopt(s.geometry)
         post = self.posterior
-        dt = 0.0 if self._t is None else min(max(s.t - self._t, 0.0), p.max_dt)
-        self._t = s.t if self._t is None else max(self._t, s.t)
+        # min/max of two floats spelt as the comparisons they make (the same values, no calls).
+        if self._t is None:
+            dt = 0.0
+            self._t = s.t
+        else:
+            dt = s.t - self._t
+            dt = 0.0 if 0.0 > dt else dt
+            dt = p.max_dt if p.max_dt < dt else dt
+            self._t = s.t if s.t > self._t else self._t
         m = len(post)
         if dt > 0.0:
             eps = -math.expm1(-p.switch_rate * dt)
             share = eps / m
+            keep = 1.0 - eps
             for k in post:
-                post[k] = (1.0 - eps) * post[k] + share
+                post[k] = keep * post[k] + share
         if s.gaze is not None and s.geometry.ids:
             gx = s.gaze[0] - self.offset_px[0]
             gy = s.gaze[1] - self.offset_px[1]
@@ -398,19 +411,21 @@ class GazeFilter:
                 sy = self._smooth[1] + a * (gy - self._smooth[1])
             self._smooth = (sx, sy)
             rows = self.cues(gx, gy, sx, sy, s.geometry, s.emd)
-            w = self._w
+            w0, w1, w2, w3 = self._w
+            off = self._off
             weight = p.evidence_rate * (dt if dt > 0 else p.max_dt * 0.05)
             cap = p.llr_cap
             logs = {None: 0.0}
             for k, r in zip(s.geometry.ids, rows):
-                llr = w[0] * r[0] + w[1] * r[1] + w[2] * r[2] + w[3] * r[3] + self._off
+                llr = w0 * r[0] + w1 * r[1] + w2 * r[2] + w3 * r[3] + off
                 llr = cap if llr > cap else (-cap if llr < -cap else llr)
                 logs[k] = weight * llr
             self.last_cues = dict(zip(s.geometry.ids, rows))
             top = max(logs.values())
             total = 0.0
+            exp = math.exp
             for k in post:
-                v = post[k] * math.exp(logs[k] - top)
+                v = post[k] * exp(logs[k] - top)
                 post[k] = v
                 total += v
             if total > 0.0:
@@ -419,17 +434,19 @@ class GazeFilter:
             else:  # pragma: no cover - exp underflow on every state
                 for k in post:
                     post[k] = 1.0 / m
+            best = max(post, key=post.__getitem__)
             if p.recalibrate_s > 0.0 and dt > 0.0:
-                self._recalibrate(sx, sy, dt)
-        else:
-            self.last_cues = {}
+                self._recalibrate(sx, sy, dt, best)
+            return best  # type: ignore[no-any-return]
+        self.last_cues = {}
         return max(post, key=post.__getitem__)  # type: ignore[arg-type]
 
-    def _recalibrate(self, sx: float, sy: float, dt: float) -> None:
+    def _recalibrate(self, sx: float, sy: float, dt: float, best: int | None) -> None:
+        """Fold the offset between the smoothed gaze and ``best`` (the state of highest
+        posterior) into the calibration offset, if the posterior is confident in it."""
         p = self.params
         geom = self._geom
         assert geom is not None
-        best = max(self.posterior, key=self.posterior.__getitem__)
         if best is None or self.posterior[best] < p.recal_confidence:
             return
         j = geom.ids.index(best)
@@ -607,7 +624,8 @@ class DecisionModel:
                     or not (0.0 <= g.timestamp - self._emd_t < self.emd_interval_s)):
                 d = self.emd.update(frame if first else None, detections if first else None, [g],
                                     eye_events=events if first else None)
-                emd = tuple(d.distances.get(k, math.inf) for k in geom.ids)
+                dd = d.distances
+                emd = tuple([dd.get(k, math.inf) for k in geom.ids])
                 self._emd_last, self._emd_geom = emd, geom
                 if math.isfinite(g.timestamp):
                     self._emd_t = g.timestamp
