@@ -63,17 +63,25 @@ impl HypothesisWorkspace {
 }
 
 /// Whether a saliency map has no salient part: a non-finite value, or all values equal (the
-/// numpy test `not all(isfinite(s)) or s.max() − s.min() <= 0`; for finite floats the
-/// difference is 0 exactly when the two are equal).
+/// numpy test `not all(isfinite(s)) or s.max() − s.min() <= 0`: for finite floats the
+/// difference is 0 exactly when the two are equal, −0 and +0 included).
 pub fn is_flat(saliency: &[f32]) -> bool {
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    let mut finite = true;
-    for &v in saliency {
-        finite &= v.is_finite();
-        lo = lo.min(v);
-        hi = hi.max(v);
+    let Some(&first) = saliency.first() else {
+        return true;
+    };
+    // Two mask reductions per block, which the compiler vectorises (a min/max pass with NaN
+    // semantics does not, and cost more than the sampling itself).
+    let (mut finite, mut same) = (true, true);
+    for block in saliency.chunks(256) {
+        let (mut f, mut s) = (true, true);
+        for &v in block {
+            f &= v.is_finite();
+            s &= v == first;
+        }
+        finite &= f;
+        same &= s;
     }
-    !finite || hi - lo <= 0.0
+    !finite || same
 }
 
 /// For each crop `i` of `image`: the VSF saliency of the patch, and unless it is flat, `k`
@@ -190,6 +198,44 @@ mod tests {
             return None;
         }
         Some(sample_hypothetic_gaze(&sal, ph, pw, l.min(ph * pw), k, seed).unwrap())
+    }
+
+    #[test]
+    fn flatness_is_the_numpy_test() {
+        let numpy = |s: &[f32]| {
+            let finite = s.iter().all(|v| v.is_finite());
+            let (lo, hi) = s
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            !finite || hi - lo <= 0.0
+        };
+        let mut cases: Vec<Vec<f32>> = vec![
+            vec![0.0; 1000],
+            vec![0.5],
+            vec![-0.0, 0.0, 0.0],
+            vec![0.25; 700],
+        ];
+        cases.push(
+            (0..1000)
+                .map(|i| if i == 999 { 0.1 } else { 0.0 })
+                .collect(),
+        );
+        cases.push(
+            (0..600)
+                .map(|i| if i == 300 { f32::NAN } else { (i % 7) as f32 })
+                .collect(),
+        );
+        cases.push(
+            (0..600)
+                .map(|i| if i == 599 { f32::INFINITY } else { 1.0 })
+                .collect(),
+        );
+        cases.push((0..600).map(|i| i as f32 / 255.0).collect());
+        for c in &cases {
+            assert_eq!(is_flat(c), numpy(c), "{:?}", &c[..c.len().min(4)]);
+        }
     }
 
     #[test]
