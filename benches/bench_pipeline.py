@@ -8,6 +8,12 @@ many calls, both measured in the same process, one after the other:
 * ``update, gaze only`` — boxes unchanged (``frame=None, detections=None``), one new gaze sample:
   the per-sample hot path.
 
+Then GazeEMD's fast paths against its reference paths in the same run (``run_ab``, alternating
+the two every few calls so that both see the same load): ``RadialEmd`` vs the per-object numpy
+distances + ``emd_1d_batch`` (gaze only), and ``hypothetic_gaze_batch`` + ``seed_sequence_state``
+vs ``saliency_vsf`` and ``sample_hypothetic_gaze`` box by box + numpy's SeedSequence (boxes
+changed). Both give the same decisions bit for bit (tests/test_intent_fused.py).
+
 Then the decision model (:class:`gazeintent.decision.DecisionModel`, which holds a GazeEMD)
 against GazeEMD alone, in the same run, on the same scene with the Pupil Core 720p intrinsics
 (lens distortion included): boxes changed with the saliency done in ``update`` (as above), boxes
@@ -16,7 +22,7 @@ gaze thread only sees the rest), and gaze only. Its extra cost is the difference
 
 Usage::
 
-    python benches/bench_pipeline.py [--quick] [--model-only]
+    python benches/bench_pipeline.py [--quick] [--model-only] [--ab-only]
 """
 
 from __future__ import annotations
@@ -117,6 +123,73 @@ def run(quick: bool = False) -> list[dict]:
     return out
 
 
+def run_ab(quick: bool = False) -> list[dict]:
+    """GazeEMD's fast paths vs its reference paths, interleaved in one run (see the module
+    docstring). Returns one row per case with both medians (µs) and the speed-up."""
+    import contextlib
+
+    import gazeintent.hypothesis as hyp_mod
+
+    fast_names = ("RadialEmd", "hypothetic_gaze_batch")
+    if not all(hasattr(gazeintent, n) for n in (*fast_names, "seed_sequence_state")):
+        print("[pipeline] the extension has no fast-path kernels: no A/B")
+        return []
+
+    @contextlib.contextmanager
+    def reference():
+        saved = {n: getattr(gazeintent, n) for n in fast_names}
+        seeds = hyp_mod._seed_words
+        for n in fast_names:
+            delattr(gazeintent, n)
+        hyp_mod._seed_words = None
+        try:
+            yield
+        finally:
+            for n, f in saved.items():
+                setattr(gazeintent, n, f)
+            hyp_mod._seed_words = seeds
+
+    img = table_scene().image
+    rng = np.random.default_rng(2)
+    pts = rng.uniform([60, 260], [1220, 460], size=(20000, 2))
+    boxes = [_boxes(s % 3) for s in range(3)]
+    n_changed = 40 if quick else 300
+    n_gaze = 1000 if quick else 10000
+    t = [0.0]
+
+    def sample(i: int) -> list[GazeSample]:
+        t[0] += 0.005
+        return [GazeSample(t[0], float(pts[i % len(pts), 0]), float(pts[i % len(pts), 1]))]
+
+    fast = GazeEMD()
+    with reference():
+        ref = GazeEMD()  # built without the fused kernel
+    for clf in (fast, ref):
+        for i in range(40):
+            clf.update(img, boxes[0], sample(i))
+    times: dict[tuple[str, str], list[float]] = {(c, w): [] for c in ("changed", "gaze") for w in ("fast", "ref")}
+    for case, n, block in (("changed", n_changed, 5), ("gaze", n_gaze, 50)):
+        for b in range(0, n, block):
+            for which, clf in (("fast", fast), ("ref", ref)):
+                ctx = reference() if which == "ref" else contextlib.nullcontext()
+                with ctx:
+                    for i in range(b, b + block):
+                        if case == "changed":
+                            args = (img, boxes[(i + 1) % 3], sample(i))
+                        else:
+                            args = (None, None, sample(i))
+                        t0 = time.perf_counter()
+                        clf.update(*args)
+                        times[(case, which)].append(time.perf_counter() - t0)
+    out = []
+    for case, label in (("changed", "update, 5 boxes changed"), ("gaze", "update, gaze only")):
+        f = statistics.median(times[(case, "fast")]) * 1e6
+        r = statistics.median(times[(case, "ref")]) * 1e6
+        out.append({"case": label, "fast_us": f, "reference_us": r, "speedup": r / f})
+        print(f"A/B {label:<28} fast path {f:8.1f} µs   reference path {r:8.1f} µs   ×{r / f:.2f}")
+    return out
+
+
 def run_model(quick: bool = False) -> list[dict]:
     """The decision model vs GazeEMD alone (see module docstring); µs medians and the model's
     extra cost. Targets: ≤ 50 µs per gaze sample, ≤ 2 ms per frame with 5 changed boxes."""
@@ -180,7 +253,12 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--model-only", action="store_true", help="only the decision model vs GazeEMD")
+    ap.add_argument("--ab-only", action="store_true", help="only GazeEMD's fast paths vs its reference paths")
     a = ap.parse_args()
+    if a.ab_only:
+        run_ab(a.quick)
+        raise SystemExit(0)
     if not a.model_only:
         run(a.quick)
+        run_ab(a.quick)
     run_model(a.quick)

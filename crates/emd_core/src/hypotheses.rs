@@ -84,6 +84,31 @@ pub fn is_flat(saliency: &[f32]) -> bool {
     !finite || same
 }
 
+/// `None` if [`is_flat`]`(saliency)`, else [`sample_hypothetic_gaze`]'s points, without a pass
+/// over a map with contrast: "all values equal" is refuted at the first differing value, and
+/// the sampler refuses any non-finite value (its level pass admits only exact levels, its sort
+/// path checks), so a map it accepts is finite and one it refuses is flat if it holds one.
+pub fn draw_unless_flat(
+    saliency: &[f32],
+    height: usize,
+    width: usize,
+    l: usize,
+    k: usize,
+    seed: u64,
+) -> Result<Option<Vec<[f64; 2]>>> {
+    let Some(&first) = saliency.first() else {
+        return Ok(None);
+    };
+    if saliency.iter().all(|&v| v == first) {
+        return Ok(None);
+    }
+    match sample_hypothetic_gaze(saliency, height, width, l, k, seed) {
+        Ok(pts) => Ok(Some(pts)),
+        Err(_) if saliency.iter().any(|v| !v.is_finite()) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
 /// For each crop `i` of `image`: the VSF saliency of the patch, and unless it is flat, `k`
 /// points drawn with `seeds[i]` from its `min(l, pixels)` most salient pixels, written to
 /// `points[i·2k .. (i+1)·2k]` as (x, y) pairs. Returns one [`PatchResult`] per crop; the points of
@@ -150,11 +175,10 @@ pub fn hypothetic_gaze_batch(
         }
         let sal = &mut ws.saliency[..n];
         saliency_vsf_into(&patch, VsfOptions::default(), sal)?;
-        if is_flat(sal) {
+        let Some(pts) = draw_unless_flat(sal, ph, pw, l.min(n), k, seed)? else {
             out.push(PatchResult::Flat);
             continue;
-        }
-        let pts = sample_hypothetic_gaze(sal, ph, pw, l.min(n), k, seed)?;
+        };
         for (o, p) in points[i * 2 * k..(i + 1) * 2 * k]
             .chunks_exact_mut(2)
             .zip(&pts)
@@ -235,6 +259,45 @@ mod tests {
         cases.push((0..600).map(|i| i as f32 / 255.0).collect());
         for c in &cases {
             assert_eq!(is_flat(c), numpy(c), "{:?}", &c[..c.len().min(4)]);
+        }
+    }
+
+    #[test]
+    fn draw_unless_flat_is_is_flat_then_the_sampler() {
+        let q = |i: usize| ((i * 37) % 256) as f32 * (1.0f32 / 255.0f32);
+        let mut maps: Vec<Vec<f32>> = vec![vec![0.0; 64], vec![-0.0, 0.0, 0.0, 0.0], vec![0.3; 64]];
+        maps.push((0..64).map(q).collect()); // quantised levels: histogram path
+        maps.push((0..64).map(|i| q(i) + 1e-4).collect()); // other floats: sort path
+        maps.push(
+            (0..64)
+                .map(|i| if i == 40 { f32::NAN } else { q(i) })
+                .collect(),
+        );
+        maps.push(
+            (0..64)
+                .map(|i| if i == 0 { f32::INFINITY } else { 0.5 })
+                .collect(),
+        );
+        maps.push(
+            (0..64)
+                .map(|i| if i == 63 { f32::NEG_INFINITY } else { q(i) })
+                .collect(),
+        );
+        maps.push(vec![f32::NAN; 64]);
+        for m in &maps {
+            for (l, k) in [(20, 5), (64, 64), (3, 5), (64, 1)] {
+                let want = if is_flat(m) {
+                    Ok(None)
+                } else {
+                    sample_hypothetic_gaze(m, 8, 8, l, k, 9).map(Some)
+                };
+                assert_eq!(
+                    draw_unless_flat(m, 8, 8, l, k, 9),
+                    want,
+                    "{:?} l={l} k={k}",
+                    &m[..4]
+                );
+            }
         }
     }
 
