@@ -210,7 +210,7 @@ mod tests {
         l: usize,
         k: usize,
         seed: u64,
-    ) -> Option<Vec<[f64; 2]>> {
+    ) -> Result<Option<Vec<[f64; 2]>>> {
         let (ph, pw) = (c.y1 - c.y0, c.x1 - c.x0);
         let mut patch = Vec::new();
         for y in c.y0..c.y1 {
@@ -219,9 +219,9 @@ mod tests {
         let view = ImageView::new(&patch, ph, pw, ch, pw * ch).unwrap();
         let sal = saliency_vsf(&view, 1).unwrap();
         if is_flat(&sal) {
-            return None;
+            return Ok(None);
         }
-        Some(sample_hypothetic_gaze(&sal, ph, pw, l.min(ph * pw), k, seed).unwrap())
+        sample_hypothetic_gaze(&sal, ph, pw, l.min(ph * pw), k, seed).map(Some)
     }
 
     #[test]
@@ -387,7 +387,9 @@ mod tests {
             y1: 3,
         }];
         assert!(
-            one_by_one(&data, 20, 1, tiny[0], 50, 9, 1).is_some(),
+            one_by_one(&data, 20, 1, tiny[0], 50, 9, 1)
+                .unwrap()
+                .is_some(),
             "the 3×3 noise patch is not flat"
         );
         let mut pts10 = vec![0.0; 2 * 10];
@@ -426,9 +428,15 @@ mod tests {
             let seeds: Vec<u64> = boxes.iter().map(|b| b.4).collect();
             let mut pts = vec![0.0; 2 * k * crops.len()];
             let mut ws = HypothesisWorkspace::new();
-            let r = hypothetic_gaze_batch(&img, &crops, l, k, &seeds, &mut pts, &mut ws).unwrap();
-            for (i, c) in crops.iter().enumerate() {
-                match one_by_one(&data, w, ch, *c, l, k, seeds[i]) {
+            let want: Result<Vec<_>> = crops.iter().zip(&seeds).map(|(c, &s)| one_by_one(&data, w, ch, *c, l, k, s)).collect();
+            let r = hypothetic_gaze_batch(&img, &crops, l, k, &seeds, &mut pts, &mut ws);
+            // k > l: the first refusing box's error, as box by box.
+            let (want, r) = match (want, r) {
+                (Err(a), Err(b)) => { prop_assert_eq!(a, b); return Ok(()); }
+                (want, r) => (want.unwrap(), r.unwrap()),
+            };
+            for (i, want) in want.into_iter().enumerate() {
+                match want {
                     None => prop_assert_eq!(r[i], PatchResult::Flat),
                     Some(want) => {
                         prop_assert_eq!(r[i], PatchResult::Drawn);
