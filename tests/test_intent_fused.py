@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import gazeintent
-import gazeintent.hypothesis as hypothesis
+from gazeintent import hypothesis
 from gazeintent.decision import DecisionModel
 from gazeintent.hypothesis import Hypothesis, HypothesisCache, compute_hypotheses, compute_hypothesis
 from gazeintent.intent import GazeEMD

@@ -366,8 +366,10 @@ class GazeEMD:
         valid = [i for i, h in enumerate(hyps) if h is not None]
         if not valid:
             return None
+        make = self._fused
+        assert make is not None  # only called on the fused path
         centres, scales, _, h_pos = self._stacked([hyps[i] for i in valid])  # type: ignore[misc]
-        kern = self._fused(centres, scales, h_pos, self.config.bin_width)
+        kern = make(centres, scales, h_pos, self.config.bin_width)
         return kern, (None if len(valid) == len(hyps) else valid)
 
     def _distances(self, hyps: list[Hypothesis | None]) -> np.ndarray:
