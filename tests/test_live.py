@@ -187,13 +187,18 @@ def test_saliency_runs_in_the_detection_worker_not_in_front_of_gaze(monkeypatch:
     from gazeintent.intent import GazeEMD
 
     threads: list[str] = []
-    real = hyp.compute_hypothesis
+    real, real_many = hyp.compute_hypothesis, hyp.compute_hypotheses
 
     def spy(*a: Any, **kw: Any) -> Any:  # the real computation, noting which thread ran it
         threads.append(threading.current_thread().name)
         return real(*a, **kw)
 
+    def spy_many(*a: Any, **kw: Any) -> Any:  # the batched one (all changed boxes of a frame)
+        threads.append(threading.current_thread().name)
+        return real_many(*a, **kw)
+
     monkeypatch.setattr(hyp, "compute_hypothesis", spy)
+    monkeypatch.setattr(hyp, "compute_hypotheses", spy_many)
     src, standin, scene, _ = sim_source(speed=4.0, attempts=1, seed=4)
     boxes = scene.detections()
     stop = threading.Event()
