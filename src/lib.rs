@@ -14,6 +14,7 @@ use pyo3::prelude::*;
 mod arrays;
 mod emd;
 mod errors;
+mod gazeemd;
 mod saliency;
 
 #[pymodule]
@@ -22,5 +23,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     saliency::register(m)?;
     emd::register(m)?;
+    gazeemd::register(m)?;
     Ok(())
 }

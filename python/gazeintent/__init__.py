@@ -15,15 +15,18 @@ from __future__ import annotations
 from gazeintent._core import (  # the kernel API, documented in _core.pyi
     KernelPanicError,
     NotOptimalError,
+    RadialEmd,
     __version__,
     bhattacharyya,
     emd,
     emd_1d,
     emd_1d_batch,
     emd_batch,
+    hypothetic_gaze_batch,
     kl_divergence,
     saliency_vsf,
     sample_hypothetic_gaze,
+    seed_sequence_state,
     signature,
 )
 from gazeintent.method.classifiers import make_classifier
@@ -56,6 +59,9 @@ __all__ = [
     # the kernels' own exceptions (both RuntimeError subclasses)
     "NotOptimalError",
     "KernelPanicError",
+    "hypothetic_gaze_batch",
+    "RadialEmd",
+    "seed_sequence_state",
     # the Python layer
     "GazeEMD",
     "GazeEMDConfig",

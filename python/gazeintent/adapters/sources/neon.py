@@ -485,6 +485,9 @@ class NeonRealtime(GazeSource):
         self._put(EyeEvent(end * 1e-9, EyeEventKind.BLINK_OFFSET, 1.0))
 
     def _run(self) -> None:
+        # The realtime API's gaze types (one class per stream layout) are read by field through
+        # _gaze_items, whichever layout arrives: typed as Any here.
+        gaze: Any
         while not self._closed:
             try:
                 if self._frames:
