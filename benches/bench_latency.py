@@ -139,7 +139,23 @@ def _now() -> float:
 
 
 def _ours(duration: float, frames: bool) -> dict[str, list[float]]:
+    import gc
+
+    from gazeintent.live import tune_for_latency
+
     emd = _make_emd()
+    switch = sys.getswitchinterval()
+    tune_for_latency()  # what LiveLoop.run does before its loop (gc.freeze, GIL switch interval)
+    pauses: list[float] = []
+    t_gc = [0.0]
+
+    def gc_cb(phase: str, info: dict[str, Any]) -> None:
+        if phase == "start":
+            t_gc[0] = time.perf_counter()
+        else:
+            pauses.append(time.perf_counter() - t_gc[0])
+
+    gc.callbacks.append(gc_cb)
     got: list[tuple[float, float, float | None]] = []  # (gaze timestamp, received, decided)
     standin = _StandInProcess(duration)
     opts: dict[str, Any] = {} if frames else {"topics": ("gaze.",), "frame_size": (W, H)}
@@ -160,11 +176,15 @@ def _ours(duration: float, frames: bool) -> dict[str, list[float]]:
                     t_dec = _now()
                 got.append((item.timestamp, t_recv, t_dec))
             # frames: the live loop hands them to the detector thread; not on this path
+    gc.callbacks.remove(gc_cb)
+    gc.unfreeze()  # the peer measured next runs untuned, as the script it stands for would
+    sys.setswitchinterval(switch)
     standin.finish()
     recv = [r - standin.sent[t] for t, r, _ in got if t in standin.sent]
     dec = [d - standin.sent[t] for t, _, d in got if t in standin.sent and d is not None]
     update = [d - r for _, r, d in got if d is not None]
-    return {"received": recv, "decision": dec, "update": update, "lost": [len(standin.sent) - len(recv)]}
+    return {"received": recv, "decision": dec, "update": update, "lost": [len(standin.sent) - len(recv)],
+            "gc": [len(pauses), max(pauses, default=0.0) * 1e3]}
 
 
 def _peer(duration: float, frames: bool) -> dict[str, list[float]]:
@@ -262,7 +282,8 @@ def run(quick: bool = False) -> list[dict]:
         if ours["decision"]:
             RAW[f"{stream}: PupilCapture + GazeEMD, decision"] = ours["decision"]
         rows.append(_row(f"{stream} | PupilCapture: published → received", ours["received"], peer,
-                         note=f"{ours['lost'][0]} published samples not matched"))
+                         note=f"{ours['lost'][0]} published samples not matched; gc {ours['gc'][0]}×, "
+                              f"longest {ours['gc'][1]:.2f} ms"))
         if ours["decision"]:
             rows.append(_row(f"{stream} | PupilCapture + GazeEMD (5 objects): published → decision",
                              ours["decision"], peer, note=f"kernels: {KERNELS}"))

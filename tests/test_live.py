@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import subprocess
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 
 from gazeintent.live import LiveLoop, sim_source
+from gazeintent.sources.base import DropCounter
 from gazeintent.pipeline import Pipeline
 from gazeintent.recording import BagWriter, replay_bag, rerun
 from gazeintent.sources import PupilRecording
@@ -315,3 +317,185 @@ def test_a_clock_epoch_of_the_source_is_recorded_in_the_bag(tmp_path: Path) -> N
     events = [it for it in replay_bag(bag, frames=False) if isinstance(it, SourceEvent)]
     assert [e.kind for e in events] == ["clock_epoch"]
     assert "re-based" in events[0].detail and events[0].timestamp > 990.0
+
+
+def _frame(i: int, fps: float = 30.0) -> Any:
+    """Frame ``i`` of a 30 fps stream; its pixels carry the index (a fake detector reads it)."""
+    from gazeintent.types import Frame
+
+    return Frame(i / fps, i, np.full((48, 64, 3), i, np.uint8))
+
+
+class _Prepared:
+    """A classifier stand-in that records what the pipeline prepared (frame index, boxes)."""
+
+    method = "test"
+
+    def __init__(self, hold: dict[int, threading.Event] | None = None) -> None:
+        self.prepared: list[tuple[int, tuple[Any, ...]]] = []
+        self.hold = hold or {}
+
+    def prepare(self, frame: Any, objects: Any) -> None:
+        if frame.index in self.hold and not any(i == frame.index for i, _ in self.prepared):
+            assert self.hold[frame.index].wait(10.0)
+        self.prepared.append((frame.index, tuple(objects)))
+
+    def update(self, *a: Any, **k: Any) -> Any:
+        raise AssertionError("not used here")
+
+
+def _moving_box(frame_index: int) -> Any:
+    from gazeintent.types import Detection
+
+    x = 10.0 + 2.0 * frame_index  # the object moves 2 px a frame
+    return Detection(x, 10.0, x + 20.0, 30.0, "cup", 0.9, 41)
+
+
+def _tracker() -> Any:
+    from gazeintent.detection.tracking import ObjectTracker, TrackerConfig
+
+    return ObjectTracker(TrackerConfig(min_hits=1))
+
+
+def test_worker_tracks_every_frame_and_runs_the_detector_at_its_rate() -> None:
+    """Every submitted frame is tracked, in order; the detector (in its own thread) runs on
+    frames at least 1/detect_hz apart in frame time."""
+    from gazeintent.live import DetectionWorker
+
+    seen: list[int] = []
+    tracked = {i: threading.Event() for i in range(30)}
+
+    def detector(image: np.ndarray) -> list[Any]:
+        seen.append(int(image[0, 0, 0]))
+        return [_moving_box(int(image[0, 0, 0]))]
+
+    p = Pipeline(_Prepared(), detector=detector, tracker=_tracker())
+    track = p.track
+
+    def track_and_signal(frame: Any, **k: Any) -> Any:
+        r = track(frame, **k)
+        tracked[frame.index].set()
+        return r
+
+    p.track = track_and_signal  # type: ignore[method-assign]
+    worker = DetectionWorker(p, DropCounter(logging.getLogger("test")), detect_hz=15.0)
+    try:
+        for i in range(30):  # as a camera delivers them: the next once this one is tracked
+            worker.submit(_frame(i))
+            assert tracked[i].wait(10.0)
+    finally:
+        worker.close()
+    carried = [i for i, _ in p.classifier.prepared]
+    assert sorted(set(carried)) == list(range(30))  # every frame
+    assert seen and seen[0] == 0
+    assert all(b - a >= 2 for a, b in zip(seen, seen[1:]))  # at most every other frame: ≤ 15 Hz
+    assert worker.dropped == 0 and worker.tracked == 30 and p.counters.detector_runs == len(seen)
+
+
+def test_frames_are_tracked_while_a_slow_detector_runs_and_its_boxes_join_the_newest_frame() -> None:
+    from gazeintent.live import DetectionWorker
+
+    release, busy = threading.Event(), threading.Event()
+    tracked = {i: threading.Event() for i in range(5)}
+
+    def detector(image: np.ndarray) -> list[Any]:
+        i = int(image[0, 0, 0])
+        if i == 0:
+            busy.set()
+            assert release.wait(10.0)  # the network "runs" until the test has sent more frames
+        return [_moving_box(i)]
+
+    p = Pipeline(_Prepared(), detector=detector, tracker=_tracker())
+    track = p.track
+
+    def track_and_signal(frame: Any, **k: Any) -> Any:
+        r = track(frame, **k)
+        tracked[frame.index].set()
+        return r
+
+    p.track = track_and_signal  # type: ignore[method-assign]
+    worker = DetectionWorker(p, DropCounter(logging.getLogger("test")), detect_hz=30.0)
+    try:
+        worker.submit(_frame(0))
+        assert busy.wait(10.0)
+        for i in range(1, 5):
+            worker.submit(_frame(i))
+            assert tracked[i].wait(10.0)  # tracked although the detector is still busy
+        assert [i for i, _ in p.classifier.prepared] == [0, 1, 2, 3, 4]
+        release.set()
+        deadline = time.monotonic() + 10.0
+        while p.counters.detector_runs < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)  # bounded poll of a counter the worker thread sets
+    finally:
+        worker.close()
+    # the detector's boxes of frame 0 were applied at frame 0 and carried to frame 4
+    idx, objects = p.classifier.prepared[5]
+    assert idx == 4 and [d.label for d in objects] == ["cup"]
+    result = worker.take()
+    assert result is not None and result.frame.index == 4
+
+
+def test_a_detection_finished_late_leaves_the_tracker_as_if_it_had_run_in_line() -> None:
+    """Detector result of frame 1 applied after frames 2 and 3 were carried: the objects at
+    frame 3 equal those of running the detector on frame 1 in line."""
+    def run(inline: bool) -> tuple[Any, ...]:
+        p = Pipeline(_Prepared(), detector=lambda im: [_moving_box(int(im[0, 0, 0]))], tracker=_tracker())
+        p.track(_frame(0), detect=True)
+        if inline:
+            p.track(_frame(1), detect=True)
+            p.track(_frame(2), detect=False)
+            return p.track(_frame(3), detect=False).objects
+        p.track(_frame(1), detect=False)
+        ticket = p.start_detection(_frame(1))
+        p.track(_frame(2), detect=False)
+        p.track(_frame(3), detect=False)
+        done = p.finish_detection(ticket, p.detect(_frame(1)))
+        assert done.frame.index == 3
+        return done.objects
+
+    inline, late = run(True), run(False)
+    assert len(inline) == len(late) == 1
+    for a, b in zip(inline, late):
+        assert (a.x0, a.y0, a.x1, a.y1, a.track_id) == pytest.approx((b.x0, b.y0, b.x1, b.y1, b.track_id))
+
+
+def test_worker_drops_the_oldest_frames_beyond_its_backlog() -> None:
+    from gazeintent.live import DetectionWorker
+
+    hold = threading.Event()
+    p = Pipeline(_Prepared({0: hold}), detector=lambda im: [], tracker=_tracker())
+    worker = DetectionWorker(p, DropCounter(logging.getLogger("test")), max_pending=3)
+    try:
+        worker.submit(_frame(0))  # its tracking waits in prepare until released
+        deadline = time.monotonic() + 10.0
+        while worker._pending and time.monotonic() < deadline:
+            time.sleep(0.005)  # bounded: until the worker has taken frame 0
+        for i in range(1, 10):
+            worker.submit(_frame(i))
+        hold.set()
+        deadline = time.monotonic() + 10.0
+        while worker.tracked < 4 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        worker.close()
+    assert sorted({i for i, _ in p.classifier.prepared}) == [0, 7, 8, 9] and worker.dropped == 6
+
+
+def test_pipeline_track_detect_flag_overrides_detect_every() -> None:
+    from gazeintent.intent import GazeEMD
+    from gazeintent.types import Detection, Frame
+
+    runs: list[int] = []
+    box = Detection(1.0, 1.0, 3.0, 3.0, "cup", 0.9, 41)
+
+    def detector(image: Any) -> list[Detection]:
+        runs.append(1)
+        return [box]
+
+    p = Pipeline(GazeEMD(), detector=detector)
+    img = np.zeros((8, 8, 3), np.uint8)
+    p.track(Frame(0.0, 0, img), detect=True)
+    p.track(Frame(0.1, 1, img), detect=True)  # two hits confirm the track
+    carried = p.track(Frame(0.2, 2, img), detect=False)
+    assert len(runs) == 2 and [d.label for d in carried.objects] == ["cup"]
+    assert p.counters.detector_runs == 2

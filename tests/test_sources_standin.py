@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -115,6 +116,10 @@ def test_streams_real_export_norm_to_pixels(shared_data: Path) -> None:
     standin = PupilCaptureStandIn(timeline_from_recording(export), speed=2.0, wait_for_subscriber=True)
     with standin, PupilCapture(port=standin.remote_port) as src:
         items = _collect(src, lambda it: standin.finished.is_set(), timeout=30)
+        n_frames = sum(isinstance(i, Frame) for i in items)
+        # the decoder may still have a backlog of frames (it queues them on a busy machine): wait, bounded
+        items += _collect(src, lambda it: n_frames + sum(isinstance(i, Frame) for i in it)
+                          + src.status.dropped.get("frame_skipped", 0) >= standin.stats.published["frame"], timeout=20)
         items += _collect(src, lambda it: False, timeout=0.5)  # drain
         status = src.status
     assert standin.finished.is_set()
@@ -136,7 +141,7 @@ def test_streams_real_export_norm_to_pixels(shared_data: Path) -> None:
     assert [e.kind for e in eye] == [EyeEventKind.BLINK_ONSET, EyeEventKind.BLINK_OFFSET] * len(blinks)
     assert [e.timestamp for e in eye[0::2]] == [float(b["start_timestamp"]) for b in blinks]
     assert [e.timestamp for e in eye[1::2]] == [float(b["end_timestamp"]) for b in blinks]
-    # nothing else was lost; frames may be skipped when the decoder lags (newest frame wins)
+    # nothing else was lost; frames are skipped only when the decoder's backlog overflows
     assert set(status.dropped) <= {"no_frame_size", "frame_skipped"}
     assert len(frames) + status.dropped.get("frame_skipped", 0) == standin.stats.published["frame"]
 
@@ -424,3 +429,40 @@ def test_a_rep_socket_that_is_not_pupil_remote_is_refused() -> None:
     finally:
         t.join(timeout=6)
         rep.close(0)
+
+
+def test_frames_wait_for_a_busy_decoder_instead_of_replacing_each_other(
+        synthetic_standin: PupilCaptureStandIn, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Frames that arrive while the decoder works queue up (every one is decoded); beyond the
+    backlog the oldest waiting frame is dropped and counted."""
+    import msgpack
+
+    from gazeintent.sources import pupil_capture
+
+    real = pupil_capture.decode_frame
+    release, busy = threading.Event(), threading.Event()
+
+    def slow_decode(payload: Any, data: bytes) -> Frame:
+        if payload["index"] == 0:
+            busy.set()
+            assert release.wait(10.0)
+        return real(payload, data)
+
+    monkeypatch.setattr(pupil_capture, "decode_frame", slow_decode)
+    jpeg = cv2.imencode(".jpg", np.zeros((24, 32, 3), np.uint8))[1].tobytes()
+    with PupilCapture(port=synthetic_standin.remote_port, topics=("blinks",), frame_size=(32, 24),
+                      frame_backlog=3) as src:
+        def send(i: int) -> None:
+            payload = {"topic": "frame", "width": 32, "height": 24, "index": i, "timestamp": 100.0 + i,
+                       "format": "jpeg"}
+            src.handle_message([b"frame.world", msgpack.packb(payload), jpeg])
+
+        send(0)
+        assert busy.wait(10.0)
+        for i in range(1, 6):  # 5 arrive while frame 0 decodes: 3 may wait, 2 are dropped
+            send(i)
+        release.set()
+        items = _collect(src, lambda it: sum(isinstance(i, Frame) for i in it) >= 4, timeout=10)
+        dropped = src.status.dropped.get("frame_skipped", 0)
+    assert [f.index for f in items if isinstance(f, Frame)] == [0, 3, 4, 5]
+    assert dropped == 2

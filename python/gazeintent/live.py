@@ -10,9 +10,10 @@ Threads and why:
   so a 200 Hz gaze stream is never held back by images.
 * a **detection worker** runs :meth:`Pipeline.track <gazeintent.pipeline.Pipeline.track>` (detector,
   duplicate merge, tracker and the classifier's per-frame work: the saliency of new or moved
-  boxes) on the *newest* world frame; older frames waiting for it are skipped and counted (that is
-  normal: the detector runs at its own rate, the tracker holds the boxes in between). Its result —
-  the frame and its tracked objects — is fed to the pipeline at the next gaze sample.
+  boxes) on *every* world frame, in order, the tracker carrying the boxes to each frame at once;
+  beside it a detector thread runs the network on the frames it has time for (at most
+  ``detect_hz``, 15 Hz by default) and its boxes join the tracker when it is done. The newest
+  result — a frame and its tracked objects — is fed to the pipeline at the next gaze sample.
 * an **asynchronous recorder** (``--record BAG``) takes items from a queue and writes them to the
   rosbag2 bag (JPEG encoding of frames happens there, not in the loop).
 * the robot's :class:`~gazeintent.robot.PickExecutor` runs picks on its own thread; ``submit``
@@ -55,10 +56,30 @@ from gazeintent.cli_args import (
 from gazeintent.sources.base import DropCounter, EndOfStream, GazeSource, SourceStatus
 from gazeintent.types import Decision, Detection, EyeEvent, Frame, GazeSample, Selection
 
-__all__ = ["LiveLoop", "make_pipeline", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source", "add_arguments", "main"]
+__all__ = ["LiveLoop", "make_pipeline", "tune_for_latency", "LiveStatus", "DetectionWorker", "AsyncRecorder", "RateMeter", "sim_source", "add_arguments", "main"]
 
 log = logging.getLogger(__name__)
 
+
+
+def tune_for_latency(switch_interval: float = 0.001) -> None:
+    """Process settings for a loop whose gaze path must never wait (``LiveLoop.run`` applies them;
+    ``benches/bench_latency.py`` too, as ``run`` does):
+
+    * ``gc.collect()`` then ``gc.freeze()``: what is alive after start-up (the detector, the
+      classifier's tables, every imported module) moves to the permanent generation, so a full
+      collection — which stops every thread — no longer walks it;
+    * ``sys.setswitchinterval(switch_interval)``: when the loop thread, woken by a gaze sample,
+      wants the GIL while another thread runs Python code (the worker's tracker and box
+      decoding, the recorder), it gets it after at most this long instead of CPython's 5 ms.
+      Never raised above the current interval.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    if switch_interval < sys.getswitchinterval():
+        sys.setswitchinterval(switch_interval)
 
 
 class RateMeter:
@@ -98,6 +119,7 @@ class LiveStatus:
     selections: int
     picks: int
     errors: dict[str, int] = field(default_factory=dict)
+    tracked_hz: float = math.nan  # frames the worker tracked (detected or carried) per second
 
     def line(self) -> str:
         """The one-line rendering."""
@@ -109,7 +131,8 @@ class LiveStatus:
         if self.source.epochs:  # the tracker's clock restarted: timestamps are re-based from then on
             ep = self.source.epochs[-1]
             src += f" (clock epoch {ep.index}: re-based by {ep.shift:+.3f}s)"
-        line = (f"{src} | gaze {self.gaze_hz:5.1f} Hz | frames {self.frame_hz:4.1f} | det {self.detect_hz:4.1f} Hz | "
+        line = (f"{src} | gaze {self.gaze_hz:5.1f} Hz | frames {self.frame_hz:4.1f} (tracked {self.tracked_hz:4.1f}) | "
+                f"det {self.detect_hz:4.1f} Hz | "
                 f"latency p50 {self.latency_p50_ms:.2f} p99 {self.latency_p99_ms:.2f} ms | "
                 f"objects {self.objects} | target {self.target} | selections {self.selections} | "
                 f"picks {self.picks}")
@@ -128,28 +151,66 @@ class LiveStatus:
 
 
 class DetectionWorker:
-    """Runs ``track(frame) -> TrackedFrame`` on the newest frame, in a thread; the loop never
-    waits for it."""
+    """Tracks every frame as it comes, and runs the detector beside it on the frames it has time
+    for; the loop never waits for either.
 
-    def __init__(self, track: Callable[[Frame], TrackedFrame], errors: DropCounter) -> None:
-        self.track = track
+    Two threads over one :class:`~gazeintent.pipeline.Pipeline`:
+
+    * the **tracking thread** takes every submitted frame in order and tracks it at once — the
+      tracker carries the boxes to the frame's time and the classifier's per-frame work
+      (``prepare``) runs: ~1 ms, so each frame's boxes are ready a moment after it is decoded;
+    * the **detector thread** runs the network on a frame the tracking thread hands it: at most
+      ``detect_hz`` times per second of frame time, only when it is idle and no newer frame is
+      waiting, so a slow detector (a busy machine) lowers its own rate and never delays a frame.
+      Its boxes are applied to the tracker as it was at that frame and carried to the newest
+      frame (:meth:`Pipeline.finish_detection`): the tracker ends as if the detector had run in
+      line.
+
+    A frame waiting behind ``max_pending`` newer ones is dropped (``dropped``; normal operation
+    drops none). Without a tracker (boxes that carry their own ids, e.g. a simulator's) nothing
+    can be carried: the newest frame is detected and older waiting ones are skipped
+    (``skipped``), as before.
+    """
+
+    def __init__(self, pipeline: Pipeline, errors: DropCounter, detect_hz: float = 15.0,
+                 max_pending: int = 8) -> None:
+        if not detect_hz > 0:
+            raise ValueError(f"detect_hz must be > 0, got {detect_hz!r}")
+        self.pipeline = pipeline
         self.errors = errors
-        self.skipped = 0
-        self.rate = RateMeter()
-        self._slot: Frame | None = None
+        self.detect_hz = float(detect_hz)
+        self.max_pending = max(1, int(max_pending))
+        self.can_carry = pipeline.tracker is not None
+        self.skipped = 0  # frames replaced before they were tracked (no tracker only)
+        self.dropped = 0  # frames dropped behind max_pending newer ones
+        self.tracked = 0
+        self.rate = RateMeter()  # detector results
+        self.track_rate = RateMeter()  # frames tracked
+        self._pending: deque[Frame] = deque()
         self._result: TrackedFrame | None = None
+        self._last_detect: float | None = None
         self._cv = threading.Condition()
+        self._publish_lock = threading.Lock()  # a pipeline step and its publication, as one
+        self._ticket: Any = None  # the detector's next job (a DetectionTicket)
+        self._detecting = False
         self._stop = False
         self._thread = threading.Thread(target=self._run, name="detection-worker", daemon=True)
+        self._detector = threading.Thread(target=self._detect_loop, name="detector", daemon=True)
         self._thread.start()
+        if self.can_carry:
+            self._detector.start()
 
     def submit(self, frame: Frame) -> None:
-        """Offer a frame; a frame still waiting is replaced (counted as skipped)."""
+        """Offer a frame (never blocks)."""
         with self._cv:
-            if self._slot is not None:
+            if not self.can_carry and self._pending:
+                self._pending.clear()
                 self.skipped += 1
-            self._slot = frame
-            self._cv.notify()
+            elif len(self._pending) >= self.max_pending:
+                self._pending.popleft()
+                self.dropped += 1
+            self._pending.append(frame)
+            self._cv.notify_all()
 
     def take(self) -> TrackedFrame | None:
         """The newest finished frame with its tracked objects, once; None if nothing new."""
@@ -157,29 +218,79 @@ class DetectionWorker:
             r, self._result = self._result, None
             return r
 
+    def _due(self, frame: Frame) -> bool:
+        # 10 ms of slack: frame clocks jitter, and "every other frame at 30 fps" must count as 15 Hz
+        return (not self._detecting and not self._pending
+                and (self._last_detect is None or frame.timestamp - self._last_detect >= 1.0 / self.detect_hz - 0.010))
+
+    def _step(self, fn: Callable[[], TrackedFrame], what: str) -> TrackedFrame | None:
+        with self._publish_lock:
+            try:
+                tracked = fn()
+            except Exception as e:  # a detector or tracker failure must not stop the loop
+                self.errors.drop(what, repr(e))
+                return None
+            with self._cv:
+                self._result = tracked
+            return tracked
+
     def _run(self) -> None:
         while True:
             with self._cv:
-                while self._slot is None and not self._stop:
+                while not self._pending and not self._stop:
                     self._cv.wait()
                 if self._stop:
                     return
-                frame, self._slot = self._slot, None
-            try:
-                tracked = self.track(frame)
-            except Exception as e:  # a detector failure must not stop the loop
-                self.errors.drop("detector", repr(e))
+                frame = self._pending.popleft()
+            if not self.can_carry:
+                if self._step(lambda: self.pipeline.track(frame, detect=True), "detector") is not None:
+                    self.rate.tick()
+                    self.tracked += 1
+                    self.track_rate.tick()
                 continue
-            self.rate.tick()
+            if self._step(lambda: self.pipeline.track(frame, detect=False), "tracker") is None:
+                continue
+            self.tracked += 1
+            self.track_rate.tick()
             with self._cv:
-                self._result = tracked
+                due = self._due(frame)
+                if due:
+                    self._detecting = True
+                    self._last_detect = frame.timestamp
+            if due:  # only this thread tracks, so the tracker is still at this frame here
+                ticket = self.pipeline.start_detection(frame)
+                with self._cv:
+                    self._ticket = ticket
+                    self._cv.notify_all()
+
+    def _detect_loop(self) -> None:
+        while True:
+            with self._cv:
+                while self._ticket is None and not self._stop:
+                    self._cv.wait()
+                if self._stop:
+                    return
+                ticket, self._ticket = self._ticket, None
+            try:
+                try:
+                    dets = self.pipeline.detect(ticket.frame)  # the network: no lock held
+                except Exception as e:  # a detector failure must not stop the loop
+                    self.errors.drop("detector", repr(e))
+                    continue
+                if self._step(lambda: self.pipeline.finish_detection(ticket, dets), "detector") is not None:
+                    self.rate.tick()
+            finally:
+                with self._cv:
+                    self._detecting = False
 
     def close(self) -> None:
-        """Stop the thread (after the current detection)."""
+        """Stop the threads (after the current frame and detector run)."""
         with self._cv:
             self._stop = True
-            self._cv.notify()
+            self._cv.notify_all()
         self._thread.join(timeout=10.0)
+        if self._detector.is_alive():
+            self._detector.join(timeout=10.0)
 
 
 class AsyncRecorder:
@@ -246,6 +357,8 @@ class LiveLoop:
     moment a selection is confirmed / a pick has ended, so a caller can show them at once.
     ``video`` (a :class:`gazeintent.annotate.VideoSink`) gets every frame as it was processed,
     with its objects, the decision, the gaze trail, the gesture state and recent selections.
+    ``detect_hz`` is the detector's highest rate (per second of frame time); the tracker
+    carries the boxes to the frames in between (see :class:`DetectionWorker`).
     """
 
     def __init__(
@@ -258,6 +371,7 @@ class LiveLoop:
         on_selection: Callable[[Selection], None] | None = None,
         on_pick: Callable[[Any], None] | None = None,
         video: Any | None = None,
+        detect_hz: float = 15.0,
     ) -> None:
         self.source = source
         self.pipeline = pipeline
@@ -269,7 +383,7 @@ class LiveLoop:
         self._recent_gaze: deque[GazeSample] = deque()
         self._events_seen = (0, 0)  # (outages, clock epochs) of the source already recorded
         self.errors = DropCounter(log)
-        self.worker = (DetectionWorker(pipeline.track, self.errors)
+        self.worker = (DetectionWorker(pipeline, self.errors, detect_hz=detect_hz)
                        if pipeline is not None and pipeline.detector is not None else None)
         self.recorder = AsyncRecorder(recorder) if recorder is not None else None
         self.selections: list[Selection] = []
@@ -403,17 +517,21 @@ class LiveLoop:
             errors["video frames dropped"] = self.video.dropped
         if self.recorder is not None and self.recorder.dropped:
             errors["recorder_dropped"] = self.recorder.dropped
+        if self.worker is not None and self.worker.dropped:
+            errors["worker frames dropped"] = self.worker.dropped
         return LiveStatus(
             source=self.source.status, gaze_hz=self._gaze_rate.rate(), frame_hz=self._frame_rate.rate(),
             detect_hz=self.worker.rate.rate() if self.worker is not None else 0.0,
             latency_p50_ms=float(np.nanpercentile(lat, 50)) if self._latency else math.nan,
             latency_p99_ms=float(np.nanpercentile(lat, 99)) if self._latency else math.nan,
             target=target, objects=len(self.detections), selections=len(self.selections),
-            picks=len(self.picks), errors=errors)
+            picks=len(self.picks), errors=errors,
+            tracked_hz=self.worker.track_rate.rate() if self.worker is not None else math.nan)
 
     def run(self, duration: float | None = None, stop: threading.Event | None = None,
             on_status: Callable[[LiveStatus], None] | None = None, status_interval: float = 0.25) -> LiveStatus:
         """Run until the source ends, ``duration`` seconds pass, ``stop`` is set or Ctrl-C."""
+        tune_for_latency()
         end = None if duration is None else time.monotonic() + duration
         next_status = time.monotonic()
         try:
@@ -497,6 +615,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="default (YOLOv3-tiny COCO, see 'gazeintent fetch-model'), an .onnx path, "
                              "'scene' (the sim's ground-truth boxes) or 'none'")
     parser.add_argument("--classes", nargs="+", default=None, help="keep only these detector classes")
+    parser.add_argument("--detect-hz", type=positive_float, default=15.0, metavar="HZ",
+                        help="run the detector at most this often (default 15: every other frame at 30 fps); "
+                             "the tracker carries the boxes to every frame in between, and a busy machine "
+                             "lowers the rate by itself")
     from gazeintent.classifiers import METHODS
 
     parser.add_argument("--method", default="default", choices=("default", *METHODS),
@@ -587,13 +709,20 @@ def _detector(args: argparse.Namespace, scene: Any) -> DetectFn | None:
             raise ValueError("--detector scene needs --source sim (it returns the simulated scene's boxes)")
         boxes = scene.detections()
         return lambda image: boxes
+    # One onnxruntime thread that does not spin: on 2 cores shared with the frame decoder and
+    # the gaze loop it costs less CPU per run than the default pool (docs/benchmarks.md, "Live
+    # loop on the real Neon clip"), and the detector's wall time is hidden by the tracker.
     if args.detector == "default":
         from gazeintent.detection.models import load_default_detector
 
-        return load_default_detector(classes=args.classes)
+        return load_default_detector(classes=args.classes, **LIVE_DETECTOR_OPTIONS)
     from gazeintent.detection.yolo import YoloOnnx
 
-    return YoloOnnx(Path(args.detector), classes=args.classes)
+    return YoloOnnx(Path(args.detector), classes=args.classes, **LIVE_DETECTOR_OPTIONS)
+
+
+#: onnxruntime settings of ``run``'s detector (see :func:`_detector`).
+LIVE_DETECTOR_OPTIONS: dict[str, Any] = {"threads": 1, "spinning": False}
 
 
 def make_pipeline(detector: DetectFn | None, measure: str = "emd", gesture: str = "confidence",
@@ -750,7 +879,7 @@ def main(args: argparse.Namespace) -> int:
                            f"{getattr(p, 'reason', '')}"))
 
     loop = LiveLoop(source, pipeline, executor, link, writer, on_selection=show_selection, on_pick=show_pick,
-                    video=video)
+                    video=video, detect_hz=args.detect_hz)
     try:
         if console.is_terminal:
             with Live(Text("starting…"), console=console, refresh_per_second=4, transient=False) as live:

@@ -38,6 +38,7 @@ __all__ = [
     "Confirmer",
     "Tracker",
     "TrackedFrame",
+    "DetectionTicket",
     "Step",
     "Pipeline",
     "PipelineItem",
@@ -115,6 +116,15 @@ class TrackedFrame:
 
 
 PipelineItem = GazeSample | EyeEvent | Frame | TrackedFrame
+
+
+@dataclass(frozen=True, slots=True)
+class DetectionTicket:
+    """A detector run in flight (:meth:`Pipeline.start_detection`): the frame it runs on and
+    the tracker as it was at that frame."""
+
+    frame: Frame
+    tracker: Tracker | None
 
 
 @dataclass(frozen=True, slots=True)
@@ -202,16 +212,21 @@ class Pipeline:
         self._eye: list[EyeEvent] = []
         self._prepare = getattr(classifier, "prepare", None)
         self._track_lock = threading.Lock()
+        self._last_tracked: Frame | None = None
 
     # -- objects ----------------------------------------------------------------------------
-    def track(self, frame: Frame, detections: Sequence[Detection] | None = None) -> TrackedFrame:
+    def track(self, frame: Frame, detections: Sequence[Detection] | None = None, *,
+              detect: bool | None = None) -> TrackedFrame:
         """The objects of ``frame``: ``detections`` if given (else the detector's, or the
         tracker's prediction on frames the detector skips), merged and tracked, with the
-        classifier's per-frame work done (``prepare``). Safe to call from one worker thread while
-        another thread feeds gaze. Raises what the detector raises."""
+        classifier's per-frame work done (``prepare``). ``detect`` overrides ``detect_every``
+        for this frame: True runs the detector, False lets the tracker carry the boxes to the
+        frame (a live worker decides by the time it has). Safe to call from one worker thread
+        while another thread feeds gaze. Raises what the detector raises."""
         with self._track_lock:
             self.counters.frames += 1
-            if detections is None and self.detector is not None and (self.counters.frames - 1) % self.detect_every == 0:
+            due = (self.counters.frames - 1) % self.detect_every == 0 if detect is None else detect
+            if detections is None and self.detector is not None and due:
                 detections = list(self.detector(frame.image))
                 self.counters.detector_runs += 1
             if detections is None:
@@ -231,7 +246,54 @@ class Pipeline:
                     objects = [d if d.track_id is not None else d.with_track(i) for i, d in enumerate(dets)]
             if self._prepare is not None:
                 self._prepare(frame, objects)
+            self._last_tracked = frame
             return TrackedFrame(frame, tuple(objects))
+
+    # -- the detector beside the tracker ----------------------------------------------------
+    # A live worker tracks every frame at once (track(frame, detect=False): the tracker carries
+    # the boxes) while the detector runs on an earlier frame in another thread. When it is done,
+    # its boxes are applied to the tracker *as it was at that frame* and the result carried to the
+    # newest tracked frame: the same tracker state as if the detector had run in line (between
+    # two detector results the tracker only predicts, which is deterministic), without any frame
+    # waiting for the network.
+
+    def start_detection(self, frame: Frame) -> DetectionTicket:
+        """Remember the tracker's state at ``frame`` (tracked already) for a detector run on it."""
+        import copy
+
+        with self._track_lock:
+            return DetectionTicket(frame, copy.deepcopy(self.tracker))
+
+    def detect(self, frame: Frame) -> list[Detection]:
+        """The detector's boxes on ``frame`` (no tracking; any thread). Raises what it raises."""
+        if self.detector is None:
+            raise ValueError("this pipeline has no detector")
+        return list(self.detector(frame.image))
+
+    def finish_detection(self, ticket: DetectionTicket, detections: Sequence[Detection]) -> TrackedFrame:
+        """Apply a detector result to the tracker state of its ticket's frame, carry it to the
+        newest frame tracked since (that frame's objects, with ``prepare`` done) and make it
+        the pipeline's tracker."""
+        with self._track_lock:
+            dets = list(detections)
+            if self.merge:
+                from gazeintent.detection.tracking import merge_duplicates
+
+                dets = merge_duplicates(dets)
+            self.counters.detector_runs += 1
+            frame = ticket.frame
+            latest = self._last_tracked if self._last_tracked is not None else frame
+            if ticket.tracker is None:
+                objects = [d if d.track_id is not None else d.with_track(i) for i, d in enumerate(dets)]
+            else:
+                objects = ticket.tracker.update(dets, frame.timestamp)
+                if latest.timestamp > frame.timestamp:
+                    objects = ticket.tracker.predict(latest.timestamp)
+                self.tracker = ticket.tracker
+            if self._prepare is not None:
+                self._prepare(latest, objects)
+            self._last_tracked = latest
+            return TrackedFrame(latest, tuple(objects))
 
     # -- the step ---------------------------------------------------------------------------
     def feed(self, item: PipelineItem) -> Step:

@@ -823,6 +823,9 @@ class RerunResult:
     selections: list[Selection]
     recorded_decisions: list[Decision]
     recorded_selections: list[Selection]
+    #: box sets whose frame the bag lacks (the live recorder dropped it under load): skipped,
+    #: the previous boxes stay in force
+    missing_frames: int = 0
 
     @property
     def agreement(self) -> float:
@@ -841,13 +844,15 @@ def rerun(items: Iterator[BagItem] | list[BagItem], classifier: Any, confirmer: 
     Recorded boxes take effect at the same gaze sample as live (the loop records a box set right
     before the decision that first uses it), together with the frame they were detected on, so
     only the frames' compression separates a rerun with the same settings from the live run.
-    Raises ``ValueError`` if the bag has boxes but not their frames (recorded with
-    ``--no-frames-in-bag``).
+    Raises ``ValueError`` if the bag has boxes but no frames (recorded with
+    ``--no-frames-in-bag``); a box set whose single frame is missing (the recorder drops frames
+    it cannot keep up with) is skipped and counted in ``missing_frames``.
     """
     from gazeintent.pipeline import Pipeline, TrackedFrame
 
     pipe = Pipeline(classifier, confirmer)
     frames: dict[int, Frame] = {}
+    any_frame = False
     out = RerunResult([], [], [], [])
     for it in items:
         if isinstance(it, Frame):
@@ -857,8 +862,8 @@ def rerun(items: Iterator[BagItem] | list[BagItem], classifier: Any, confirmer: 
         elif isinstance(it, Detections):
             frame = frames.get(it.frame_index)
             if frame is None:
-                raise ValueError(f"boxes of frame {it.frame_index} but not the frame itself: re-running needs "
-                                 "the world images in the bag (recorded without --no-frames-in-bag)")
+                out.missing_frames += 1
+                continue
             pipe.feed(TrackedFrame(frame, tuple(it.detections)))
         elif isinstance(it, (EyeEvent, GazeSample)):
             step = pipe.feed(it)
@@ -869,6 +874,11 @@ def rerun(items: Iterator[BagItem] | list[BagItem], classifier: Any, confirmer: 
             out.recorded_decisions.append(it)
         elif isinstance(it, Selection):
             out.recorded_selections.append(it)
+        if isinstance(it, Frame):
+            any_frame = True
+    if out.missing_frames and not any_frame:
+        raise ValueError("the bag has boxes but no frames: re-running needs the world images in the bag "
+                         "(recorded without --no-frames-in-bag)")
     return out
 
 

@@ -175,12 +175,16 @@ def _check_kind(kind: str, shapes: Sequence[Sequence[int | str | None]], n_class
 
 
 class _OrtRunner:
-    def __init__(self, path: Path, threads: int | None) -> None:
+    def __init__(self, path: Path, threads: int | None, spinning: bool | None = None) -> None:
         import onnxruntime as ort
 
         opts = ort.SessionOptions()
         if threads:
             opts.intra_op_num_threads = threads
+        if spinning is not None:
+            # onnxruntime's pool threads busy-wait for work after each run by default: CPU a
+            # 2-core machine shares with the frame decoder and the gaze loop
+            opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
         self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
         self.input_name = self.session.get_inputs()[0].name
         self.output_names = [o.name for o in self.session.get_outputs()]
@@ -215,7 +219,9 @@ class YoloOnnx(Detector):
         backend: ``"auto"`` (onnxruntime if importable, else OpenCV), ``"onnxruntime"``, ``"opencv"``.
         score_threshold, nms_threshold, classes: see :class:`~gazeintent.detection.base.Detector`.
         names: class names; default from the model metadata, else COCO.
-        threads: onnxruntime intra-op threads (None = onnxruntime's default).
+        threads: onnxruntime intra-op threads (None = onnxruntime's default, one per core).
+        spinning: whether onnxruntime's intra-op threads busy-wait for work between runs
+            (None = onnxruntime's default, which spins).
         letterbox_fill: grey level in [0, 1] of the letterbox borders (None: 0.5 for darknet
             models, 114/255 for ultralytics ones — what each was trained with).
     """
@@ -232,6 +238,7 @@ class YoloOnnx(Detector):
         names: Sequence[str] | None = None,
         threads: int | None = None,
         letterbox_fill: float | None = None,
+        spinning: bool | None = None,
     ) -> None:
         import onnx
 
@@ -311,7 +318,7 @@ class YoloOnnx(Detector):
             except ImportError:
                 backend = "opencv"
         if backend == "onnxruntime":
-            self._run = _OrtRunner(path, threads)
+            self._run = _OrtRunner(path, threads, spinning)
         elif backend == "opencv":
             self._run = _CvRunner(path, output_names)
         else:

@@ -8,10 +8,12 @@ plugin, ``blinks``).
 
 Threads: whoever services the sockets — :meth:`PupilCapture.read` itself by default, or a
 background receiver thread with ``threaded=True`` — turns gaze and blink messages into items at
-once and hands world frames to a *decoder* thread that keeps only the newest frame (JPEG
-decoding takes milliseconds and must never delay a gaze sample); decoded frames come back
-through a bounded queue, with an inproc ZMQ wake-up so a ``read`` waiting in ``poll`` returns
-them at once.
+once and hands world frames to a *decoder* thread (JPEG decoding takes milliseconds and must
+never delay a gaze sample). Every frame is decoded: frames wait for the decoder in a queue of
+``frame_backlog`` frames, so a decoder held up for a moment by a busy machine catches up instead
+of losing frames; only beyond that — the machine cannot keep up, and older frames would only
+make the boxes stale — is the oldest waiting frame dropped (``frame_skipped``). Decoded frames come back through a bounded queue, with an inproc ZMQ
+wake-up so a ``read`` waiting in ``poll`` returns them at once.
 
 Liveness: every ``heartbeat_interval`` the socket owner sends ``t`` on its REQ socket. No answer
 within ``heartbeat_timeout`` means Capture is gone: the REQ socket is thrown away (a REQ socket
@@ -52,6 +54,7 @@ import os
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import replace
 from typing import Any
 
@@ -247,6 +250,16 @@ class PupilCapture(GazeSource):
         from one thread only, and keep calling it (heartbeats happen there). ``True``: a
         background receiver thread services them; ``read`` may then be called from any thread
         and liveness is tracked even while nobody reads.
+    frame_backlog:
+        World frames (still JPEG) that may wait for the decoder; beyond that the oldest waiting
+        one is dropped and counted as ``frame_skipped``. 4 (133 ms at 30 fps) rides out a
+        decoder stalled for a moment; a longer backlog would only make every later frame late.
+    decoder_niceness:
+        Nice value added to the decoder thread (Linux). 0 (default): the decoder competes on
+        equal terms — at +10, as before, other processes' work on a loaded 2-core machine
+        starved it and most 1600×1200 frames were dropped (docs/benchmarks.md, "Live loop on
+        the real Neon clip"); the gaze path does not need it lower, a thread woken for one
+        sample preempts the decoder anyway.
     """
 
     def __init__(
@@ -261,6 +274,8 @@ class PupilCapture(GazeSource):
         heartbeat_timeout: float = 1.0,
         queue_size: int = 2048,
         threaded: bool = False,
+        frame_backlog: int = 4,
+        decoder_niceness: int = 0,
     ) -> None:
         if not topics:
             raise ValueError("topics must name at least one backbone topic")
@@ -306,7 +321,11 @@ class PupilCapture(GazeSource):
         self._remote = remote
         self._sub = self._open_sub()
         self._state = "connected"
-        self._frame_slot: tuple[dict[str, Any], bytes, float] | None = None
+        if frame_backlog < 1:
+            raise ValueError(f"frame_backlog must be ≥ 1, got {frame_backlog!r}")
+        self._frames_waiting: deque[tuple[dict[str, Any], bytes, float]] = deque()
+        self._frame_backlog = int(frame_backlog)
+        self._decoder_niceness = int(decoder_niceness)
         self._frame_cv = threading.Condition()
         # The decoder wakes a receiver blocked in zmq poll through this inproc pair.
         self._wake_url = f"inproc://gazeintent-pupil-frames-{id(self)}"
@@ -442,10 +461,13 @@ class PupilCapture(GazeSource):
             if self._fixed_size is None and w > 0 and h > 0:
                 self._frame_size = (w, h)
             with self._frame_cv:
-                if self._frame_slot is not None:
-                    self._drops.drop("frame_skipped", "decoder busy; newer frame replaces it")
-                # the epoch is decided now, on arrival: the decoder may run after a clock switch
-                self._frame_slot = (payload, bytes(parts[2]), self._shift_for(payload.get("timestamp")))
+                if len(self._frames_waiting) >= self._frame_backlog:
+                    self._frames_waiting.popleft()
+                    self._drops.drop("frame_skipped", f"decoder {self._frame_backlog} frames behind; "
+                                     "the oldest waiting frame is dropped")
+                # the epoch is decided now, on arrival: the decoder may run after a clock switch.
+                # parts[2] is kept as it came (bytes): no copy of the ~0.3 MB JPEG.
+                self._frames_waiting.append((payload, parts[2], self._shift_for(payload.get("timestamp"))))
                 self._frame_cv.notify()
         elif topic.startswith("blinks"):
             ev = parse_blink(payload)
@@ -462,16 +484,17 @@ class PupilCapture(GazeSource):
             self._received["other"] += 1
 
     def _decode_loop(self) -> None:
-        _lower_thread_priority()
+        if self._decoder_niceness:
+            _lower_thread_priority(self._decoder_niceness)
         wake = self._ctx.socket(zmq.PAIR)
         wake.setsockopt(zmq.LINGER, 0)
         wake.connect(self._wake_url)
         try:
             while not self._closed:
                 with self._frame_cv:
-                    while self._frame_slot is None and not self._closed:
+                    while not self._frames_waiting and not self._closed:
                         self._frame_cv.wait(0.1)
-                    slot, self._frame_slot = self._frame_slot, None
+                    slot = self._frames_waiting.popleft() if self._frames_waiting else None
                 if slot is None:
                     continue
                 payload, data, shift = slot

@@ -56,12 +56,13 @@ DEFAULT_VERSION = "3.5.8-gazeintent-standin"
 @dataclass(frozen=True, slots=True)
 class TimelineEvent:
     """One message to publish at recorded time ``t``: topic, payload (no timestamp needed) and,
-    for frames, a callable producing the BGR image (encoded at publish time)."""
+    for frames, a callable producing the BGR image (encoded at publish time), or the encoded
+    image as ``bytes`` (published as they are, with the payload's width, height and format)."""
 
     t: float
     topic: str
     payload: dict[str, Any]
-    image: Callable[[], np.ndarray] | None = None
+    image: Callable[[], np.ndarray | bytes] | None = None
 
 
 def card_image(width: int, height: int, index: int) -> np.ndarray:
@@ -157,7 +158,7 @@ def timeline_from_samples(
     gaze: Sequence[Any],
     frame_size: tuple[int, int],
     blinks: Sequence[tuple[float, float]] = (),
-    frames: Sequence[tuple[float, Callable[[], np.ndarray]]] = (),
+    frames: Sequence[tuple[float, Callable[[], np.ndarray | bytes]]] = (),
 ) -> list[TimelineEvent]:
     """Messages for gaze samples in frame *pixels* (:class:`~gazeintent.types.GazeSample`,
     converted back to Pupil's normalised coordinates; NaN samples are left out, Capture never
@@ -306,8 +307,14 @@ class PupilCaptureStandIn:
         # the next event is due "now" on the Pupil clock: a restart continues the timeline
         nxt = self.timeline[self._pos].t + self._cycle * self._span
         self._shift = max(self._shift, self.pupil_time() - nxt) if self._pos or self._cycle else self._shift
+        self._control_n = getattr(self, "_control_n", 0) + 1
+        control_url = f"inproc://gazeintent-standin-{id(self)}-{self._control_n}"
+        self._control = self._ctx.socket(zmq.PAIR)
+        self._control.setsockopt(zmq.LINGER, 0)
+        self._control.bind(control_url)
         self._threads = [
-            threading.Thread(target=self._proxy_loop, args=(xsub, xpub), name="standin-backbone", daemon=True),
+            threading.Thread(target=self._proxy_loop, args=(xsub, xpub, control_url), name="standin-backbone",
+                             daemon=True),
             threading.Thread(target=self._remote_loop, args=(remote,), name="standin-remote", daemon=True),
             threading.Thread(target=self._publish_loop, name="standin-publisher", daemon=True),
         ]
@@ -327,8 +334,13 @@ class PupilCaptureStandIn:
         if not self.running:
             return
         self._stop.set()
+        try:
+            self._control.send(b"TERMINATE", zmq.NOBLOCK)  # waits in the pipe if the proxy has not started
+        except zmq.Again:
+            pass
         for t in self._threads:
             t.join(timeout=5.0)
+        self._control.close(0)
         self._threads = []
         self.running = False
 
@@ -339,12 +351,17 @@ class PupilCaptureStandIn:
         self.stop()
 
     # -- threads -------------------------------------------------------------------------
-    def _proxy_loop(self, xsub: zmq.Socket, xpub: zmq.Socket) -> None:
+    def _proxy_loop(self, xsub: zmq.Socket, xpub: zmq.Socket, control_url: str) -> None:
+        # Connected first, so that stop()'s TERMINATE always has a peer to wait in.
+        control = self._ctx.socket(zmq.PAIR)
+        control.setsockopt(zmq.LINGER, 0)
+        control.connect(control_url)
         poller = zmq.Poller()
         poller.register(xsub, zmq.POLLIN)
         poller.register(xpub, zmq.POLLIN)
         try:
-            while not self._stop.is_set():
+            # Until the first subscription: forward here, watching for it (wait_for_subscriber).
+            while not self._stop.is_set() and not self._subscribed.is_set():
                 for sock, _ in poller.poll(50):
                     if sock is xsub:
                         xpub.send_multipart(xsub.recv_multipart())
@@ -353,7 +370,12 @@ class PupilCaptureStandIn:
                         xsub.send_multipart(msg)
                         if msg and msg[0][:1] == b"\x01":
                             self._subscribed.set()
+            if not self._stop.is_set():
+                # Then libzmq's own proxy, as Capture's backbone runs it (zmq.proxy in a thread):
+                # no Python, no GIL, per message; stop() ends it with TERMINATE.
+                zmq.proxy_steerable(xsub, xpub, None, control)
         finally:
+            control.close(0)
             xsub.close(0)
             xpub.close(0)
 
@@ -476,12 +498,18 @@ class PupilCaptureStandIn:
                 parts = [ev.topic.encode()]
                 if ev.image is not None:
                     try:
-                        data, w, h = self._encode(ev.image())
+                        image = ev.image()
+                        if isinstance(image, bytes):
+                            # already encoded (as a camera's MJPEG that Capture's Frame Publisher
+                            # forwards without re-encoding): the payload states size and format
+                            data = image
+                        else:
+                            data, w, h = self._encode(image)
+                            payload.update(width=w, height=h, format=self.frame_format)
                     except Exception as e:  # one bad image must not end the stream
                         log.warning("stand-in: cannot encode frame %s: %r", payload.get("index"), e)
                         self._pos += 1
                         continue
-                    payload.update(width=w, height=h, format=self.frame_format)
                     parts += [msgpack.packb(payload, use_bin_type=True), data]
                 else:
                     parts.append(msgpack.packb(payload, use_bin_type=True))
