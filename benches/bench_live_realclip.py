@@ -193,9 +193,10 @@ def instrument(stages: Stages, source: Any, pipeline: Any, writer: Any | None) -
         det.decode = stages.wrap("detector decode + NMS", det.decode)
         det.postprocess = stages.wrap("detector decode + NMS", det.postprocess)
     patch_module(tracking, "merge_duplicates", stages.wrap("merge + tracker", tracking.merge_duplicates))
-    if pipeline.tracker is not None:
-        pipeline.tracker.update = stages.wrap("merge + tracker", pipeline.tracker.update)
-        pipeline.tracker.predict = stages.wrap("merge + tracker", pipeline.tracker.predict)
+    # on the class, not the instance: the worker deep-copies the tracker (a detector run's ticket),
+    # and a copy must not call back into the original's bound methods
+    patch_module(tracking.ObjectTracker, "update", stages.wrap("merge + tracker", tracking.ObjectTracker.update))
+    patch_module(tracking.ObjectTracker, "predict", stages.wrap("merge + tracker", tracking.ObjectTracker.predict))
     if pipeline._prepare is not None:
         pipeline._prepare = stages.wrap("saliency prepare", pipeline._prepare)
     pipeline.classifier.update = stages.wrap("gaze updates (classifier)", pipeline.classifier.update)
@@ -297,7 +298,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
 
         bag_dir = Path(tempfile.mkdtemp(prefix="bench_live_bag_")) / "session"
         writer = BagWriter(bag_dir, video=args.record)
-    restore = instrument(stages, source, pipeline, writer)
+    restore = instrument(stages, source, pipeline, writer) if not args.memory else (lambda: None)
     import inspect
 
     kw = {"detect_hz": args.detect_hz} if "detect_hz" in inspect.signature(LiveLoop).parameters else {}
@@ -326,7 +327,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
 
     def step(item: Any, received: float | None = None) -> Any:
         r = orig_step(item, received)
-        if stages.active:
+        if stages.active and not args.memory:
             if isinstance(item, GazeSample):
                 decided.append((item.timestamp, mono(), in_force[0]))
             elif isinstance(item, Frame):
@@ -340,7 +341,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
 
     def track(frame: Any, *a: Any, **k: Any) -> Any:
         r = orig_track(frame, *a, **k)
-        if stages.active and (not tracked_ts or tracked_ts[-1] != frame.timestamp):
+        if stages.active and not args.memory and (not tracked_ts or tracked_ts[-1] != frame.timestamp):
             tracked_ts.append(frame.timestamp)  # once per frame (a detector frame may be tracked twice)
         return r
 
@@ -351,6 +352,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     marks: dict[str, Any] = {}
     rss: list[tuple[float, float]] = []
     snapshots: list[Any] = []
+    counts: list[dict[str, int]] = []
 
     def monitor() -> None:
         t0 = time.monotonic()
@@ -368,6 +370,8 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         marks["drops0"] = dict(source.status.dropped)
         marks["load0"] = os.getloadavg()
         stages.active = True
+        if args.memory:
+            counts.append(_type_counts())
         next_print = marks["t0"]
         while True:
             now = time.monotonic()
@@ -378,6 +382,8 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
                 print(f"[{el:6.1f} s] rss {rss[-1][1]:7.1f} MB | frames decoded {len(decoded_ts)} tracked "
                       f"{len(tracked_ts)} | det {st.detect_hz:4.1f} Hz | loop p99 {st.latency_p99_ms:5.2f} ms | "
                       f"{_load()}", flush=True)
+                if args.memory and el > 0 and int(el) % 60 < args.rss_every:
+                    counts.append(_type_counts())
                 if args.tracemalloc and el > 0:
                     import tracemalloc
 
@@ -460,6 +466,8 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         x, y = np.array(rss).T
         summary["rss_slope_kb_per_s"] = float(np.polyfit(x, y, 1)[0] * 1024)
     _print_summary(summary)
+    if args.memory and len(counts) >= 2:
+        _print_counts(counts)
     if args.tracemalloc and len(snapshots) >= 2:
         _print_tracemalloc(snapshots, args.tracemalloc_top)
     if bag_dir is not None:
@@ -497,7 +505,36 @@ def _print_summary(s: dict[str, Any]) -> None:
         print(f"RSS {r[0][1]:.1f} → {r[-1][1]:.1f} MB over {r[-1][0]:.0f} s: slope {s['rss_slope_kb_per_s']:.1f} KB/s")
 
 
+def _type_counts() -> dict[str, int]:
+    """Live objects the collector tracks, by type (objgraph's count, without objgraph)."""
+    import gc
+    from collections import Counter
+
+    return dict(Counter(type(o).__qualname__ for o in gc.get_objects()))
+
+
+def _print_counts(counts: list[dict[str, int]]) -> None:
+    first, last = counts[0], counts[-1]
+    grew = sorted(((last.get(k, 0) - first.get(k, 0), k) for k in set(first) | set(last)), reverse=True)
+    print(f"\nobjects by type, {len(counts)} counts a minute apart: most grown (first → each count)")
+    for d, k in grew[:12]:
+        print(f"  {k:<28} {d:+7d}  " + " ".join(str(c.get(k, 0)) for c in counts))
+
+
 def _print_tracemalloc(snaps: list[Any], top: int) -> None:
+    import tracemalloc
+
+    # This script's own records (latencies, stage times: one entry per sample and call) grow by
+    # design; they are counted apart from the loop's allocations.
+    own = [tracemalloc.Filter(True, __file__)]
+    mine = (snaps[-1].filter_traces(own).statistics("filename")[:1] or [None])[0]
+    mine0 = (snaps[0].filter_traces(own).statistics("filename")[:1] or [None])[0]
+    grow_mine = (mine.size if mine else 0) - (mine0.size if mine0 else 0)
+    print(f"\ntracemalloc: this benchmark's own records grew {grow_mine / 1024:+.1f} KiB (not the loop's)")
+    skip = [tracemalloc.Filter(False, __file__), tracemalloc.Filter(False, tracemalloc.__file__)]
+    snaps = [sn.filter_traces(skip) for sn in snaps]
+    total = [sum(st.size for st in sn.statistics("filename")) for sn in snaps]
+    print("traced heap without them (MiB): " + " ".join(f"{t / 2**20:.2f}" for t in total))
     first, mid, last = snaps[0], snaps[len(snaps) // 2], snaps[-1]
     print(f"\ntracemalloc: {len(snaps)} snapshots; growth first→last by traceback (top {top}), with the "
           "second half's growth beside it (a bounded buffer grows in the first half only):")
@@ -522,6 +559,9 @@ def main() -> int:
     ap.add_argument("--ort-spin", choices=("on", "off"), default=None, help="onnxruntime thread spinning (default: run's)")
     ap.add_argument("--quality", type=int, default=80, help="JPEG quality of the streamed frames (default 80)")
     ap.add_argument("--rss-every", type=float, default=5.0, help="progress / RSS sample interval (default 5 s)")
+    ap.add_argument("--memory", action="store_true",
+                    help="memory run: no per-call timing or per-sample records (they grow by design), live objects "
+                         "counted by type every minute")
     ap.add_argument("--tracemalloc", action="store_true", help="trace allocations and print what grew")
     ap.add_argument("--tracemalloc-frames", type=int, default=12, help="traceback depth (default 12)")
     ap.add_argument("--tracemalloc-top", type=int, default=12, help="allocation sites shown (default 12)")

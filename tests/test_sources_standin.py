@@ -466,3 +466,25 @@ def test_frames_wait_for_a_busy_decoder_instead_of_replacing_each_other(
         dropped = src.status.dropped.get("frame_skipped", 0)
     assert [f.index for f in items if isinstance(f, Frame)] == [0, 3, 4, 5]
     assert dropped == 2
+
+
+def test_decoded_frames_waiting_to_be_read_are_bounded(synthetic_standin: PupilCaptureStandIn) -> None:
+    """A consumer that stops reading holds at most frame_backlog decoded frames (megabytes each);
+    the frames after them wait as JPEGs and then drop, counted."""
+    import msgpack
+
+    jpeg = cv2.imencode(".jpg", np.zeros((24, 32, 3), np.uint8))[1].tobytes()
+    with PupilCapture(port=synthetic_standin.remote_port, topics=("blinks",), frame_size=(32, 24),
+                      frame_backlog=2) as src:
+        for i in range(10):
+            payload = {"topic": "frame", "width": 32, "height": 24, "index": i, "timestamp": 100.0 + i,
+                       "format": "jpeg"}
+            src.handle_message([b"frame.world", msgpack.packb(payload), jpeg])
+        assert wait_until(lambda: src.status.dropped.get("frame_skipped", 0) >= 5, timeout=10)
+        assert src._queue.qsize() <= 2  # decoded, waiting: no more than the backlog
+        items = _collect(src, lambda it: sum(isinstance(i, Frame) for i in it)
+                         + src.status.dropped.get("frame_skipped", 0) >= 10, timeout=10)
+        frames = [i.index for i in items if isinstance(i, Frame)]
+        dropped = src.status.dropped.get("frame_skipped", 0)
+    assert len(frames) + dropped == 10 and 1 <= len(frames) <= 5
+    assert frames == sorted(frames)

@@ -254,6 +254,8 @@ class PupilCapture(GazeSource):
         World frames (still JPEG) that may wait for the decoder; beyond that the oldest waiting
         one is dropped and counted as ``frame_skipped``. 4 (133 ms at 30 fps) rides out a
         decoder stalled for a moment; a longer backlog would only make every later frame late.
+        As many decoded frames at most wait to be read (memory stays bounded when the consumer
+        stalls: the decoder then waits, and the JPEG backlog drops).
     decoder_niceness:
         Nice value added to the decoder thread (Linux). 0 (default): the decoder competes on
         equal terms — at +10, as before, other processes' work on a loaded 2-core machine
@@ -325,6 +327,7 @@ class PupilCapture(GazeSource):
             raise ValueError(f"frame_backlog must be ≥ 1, got {frame_backlog!r}")
         self._frames_waiting: deque[tuple[dict[str, Any], bytes, float]] = deque()
         self._frame_backlog = int(frame_backlog)
+        self._frames_out = threading.Semaphore(self._frame_backlog)  # decoded frames not yet read
         self._decoder_niceness = int(decoder_niceness)
         self._frame_cv = threading.Condition()
         # The decoder wakes a receiver blocked in zmq poll through this inproc pair.
@@ -406,7 +409,8 @@ class PupilCapture(GazeSource):
             log.info("Pupil clock jumped forward %.3f s (timestamps follow it)", jump)
 
     # -- receiving --------------------------------------------------------------------
-    def _emit(self, item: Item, shift: float = 0.0) -> None:
+    def _emit(self, item: Item, shift: float = 0.0) -> bool:
+        """Deliver ``item`` (True) or count why not (False)."""
         if shift:
             item = replace(item, timestamp=item.timestamp + shift)
         kind = item_kind(item)
@@ -417,13 +421,19 @@ class PupilCapture(GazeSource):
             self._drops.drop("out_of_order", f"{kind} timestamp {item.timestamp!r} went backwards")
             if last is not None and last - item.timestamp > EPOCH_TOLERANCE and self._state == "connected":
                 self._next_beat = 0.0  # maybe the clock was set back: check it now, not at the next beat
-            return
+            return False
         try:
             self._queue.put_nowait(item)
         except queue.Full:
             self._drops.drop("queue_full", "consumer is not reading fast enough")
-            return
+            return False
         self._received[item_kind(item)] += 1
+        return True
+
+    def _delivered(self, item: Item | None) -> Item | None:
+        if type(item) is Frame:
+            self._frames_out.release()  # a decoded frame left the queue: the decoder may add one
+        return item
 
     def handle_message(self, parts: list[bytes]) -> None:
         """Parse one multipart backbone message and deliver its item (or count the drop)."""
@@ -498,12 +508,21 @@ class PupilCapture(GazeSource):
                 if slot is None:
                     continue
                 payload, data, shift = slot
+                # At most frame_backlog decoded frames (5.8 MB each at 1600×1200) wait to be read:
+                # a consumer that stalls makes frames wait as JPEGs (and then drop), not as images.
+                while not self._frames_out.acquire(timeout=0.1):
+                    if self._closed:
+                        return
                 try:
-                    self._emit(decode_frame(payload, data), shift)
+                    delivered = self._emit(decode_frame(payload, data), shift)
                 except MalformedMessage as e:
+                    delivered = False
                     self._drops.drop(e.reason, str(e))
                 except Exception as e:
+                    delivered = False
                     self._drops.drop("bad_image", repr(e))
+                if not delivered:
+                    self._frames_out.release()
                 else:
                     try:
                         wake.send(b"", zmq.NOBLOCK)
@@ -617,13 +636,13 @@ class PupilCapture(GazeSource):
             raise EndOfStream("source closed")
         if self._threaded:
             try:
-                return self._queue.get(timeout=timeout)
+                return self._delivered(self._queue.get(timeout=timeout))
             except queue.Empty:
                 return None
         end = None if timeout is None else time.monotonic() + timeout
         while True:
             try:
-                return self._queue.get_nowait()
+                return self._delivered(self._queue.get_nowait())
             except queue.Empty:
                 pass
             left = 0.05 if end is None else end - time.monotonic()
