@@ -472,7 +472,10 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
         _print_tracemalloc(snapshots, args.tracemalloc_top)
     if bag_dir is not None:
         size = sum(p.stat().st_size for p in bag_dir.rglob("*") if p.is_file())
-        print(f"bag: {size / 1e6:.1f} MB in {bag_dir}")
+        print(f"bag: {size / 1e6:.1f} MB ({size / 1e6 / (win / 60):.0f} MB/min of window; removed)")
+        import shutil
+
+        shutil.rmtree(bag_dir.parent, ignore_errors=True)
     if args.json:
         Path(args.json).write_text(json.dumps(summary, indent=1))
         print(f"summary written to {args.json}")
