@@ -12,7 +12,8 @@ once and hands world frames to a *decoder* thread (JPEG decoding takes milliseco
 never delay a gaze sample). Every frame is decoded: frames wait for the decoder in a queue of
 ``frame_backlog`` frames, so a decoder held up for a moment by a busy machine catches up instead
 of losing frames; only beyond that — the machine cannot keep up, and older frames would only
-make the boxes stale — is the oldest waiting frame dropped (``frame_skipped``). Decoded frames come back through a bounded queue, with an inproc ZMQ
+make the boxes stale — is the oldest waiting frame dropped (``frame_skipped``). Decoded frames
+come back through a bounded queue (at most ``frame_backlog`` frames in it), with an inproc ZMQ
 wake-up so a ``read`` waiting in ``poll`` returns them at once.
 
 Liveness: every ``heartbeat_interval`` the socket owner sends ``t`` on its REQ socket. No answer
@@ -281,6 +282,8 @@ class PupilCapture(GazeSource):
     ) -> None:
         if not topics:
             raise ValueError("topics must name at least one backbone topic")
+        if frame_backlog < 1:
+            raise ValueError(f"frame_backlog must be ≥ 1, got {frame_backlog!r}")
         if frame_size is None and not any("frame.world".startswith(t) or t.startswith("frame") for t in topics):
             raise ValueError("without 'frame.world' in topics, frame_size=(width, height) is needed "
                              "to convert normalised gaze to pixels")
@@ -323,8 +326,6 @@ class PupilCapture(GazeSource):
         self._remote = remote
         self._sub = self._open_sub()
         self._state = "connected"
-        if frame_backlog < 1:
-            raise ValueError(f"frame_backlog must be ≥ 1, got {frame_backlog!r}")
         self._frames_waiting: deque[tuple[dict[str, Any], bytes, float]] = deque()
         self._frame_backlog = int(frame_backlog)
         self._frames_out = threading.Semaphore(self._frame_backlog)  # decoded frames not yet read
@@ -475,9 +476,8 @@ class PupilCapture(GazeSource):
                     self._frames_waiting.popleft()
                     self._drops.drop("frame_skipped", f"decoder {self._frame_backlog} frames behind; "
                                      "the oldest waiting frame is dropped")
-                # the epoch is decided now, on arrival: the decoder may run after a clock switch.
-                # parts[2] is kept as it came (bytes): no copy of the ~0.3 MB JPEG.
-                self._frames_waiting.append((payload, parts[2], self._shift_for(payload.get("timestamp"))))
+                # the epoch is decided now, on arrival: the decoder may run after a clock switch
+                self._frames_waiting.append((payload, bytes(parts[2]), self._shift_for(payload.get("timestamp"))))
                 self._frame_cv.notify()
         elif topic.startswith("blinks"):
             ev = parse_blink(payload)
