@@ -499,3 +499,21 @@ def test_pipeline_track_detect_flag_overrides_detect_every() -> None:
     carried = p.track(Frame(0.2, 2, img), detect=False)
     assert len(runs) == 2 and [d.label for d in carried.objects] == ["cup"]
     assert p.counters.detector_runs == 2
+
+
+def test_a_detector_run_that_slipped_a_frame_is_made_up_at_the_next_one() -> None:
+    """The detector was still busy when frame 2 was due: it runs on frame 3 and again on frame 4
+    (the schedule advances by one period per run), so the rate stays at detect_hz."""
+    from gazeintent.live import DetectionWorker
+
+    p = Pipeline(_Prepared(), detector=lambda im: [], tracker=_tracker())
+    worker = DetectionWorker(p, DropCounter(logging.getLogger("test")), detect_hz=15.0)
+    worker.close()  # the scheduling rule alone, without the threads
+    runs = []
+    for i in range(9):
+        frame = _frame(i)
+        worker._detecting = i == 2  # the run started on frame 0 is still going at frame 2
+        if worker._due(frame):
+            worker._schedule(frame)
+            runs.append(i)
+    assert runs == [0, 3, 4, 6, 8]

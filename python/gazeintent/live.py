@@ -188,7 +188,7 @@ class DetectionWorker:
         self.track_rate = RateMeter()  # frames tracked
         self._pending: deque[Frame] = deque()
         self._result: TrackedFrame | None = None
-        self._last_detect: float | None = None
+        self._next_due: float | None = None  # frame time from which the detector may run again
         self._cv = threading.Condition()
         self._publish_lock = threading.Lock()  # a pipeline step and its publication, as one
         self._ticket: Any = None  # the detector's next job (a DetectionTicket)
@@ -221,7 +221,16 @@ class DetectionWorker:
     def _due(self, frame: Frame) -> bool:
         # 10 ms of slack: frame clocks jitter, and "every other frame at 30 fps" must count as 15 Hz
         return (not self._detecting and not self._pending
-                and (self._last_detect is None or frame.timestamp - self._last_detect >= 1.0 / self.detect_hz - 0.010))
+                and (self._next_due is None or frame.timestamp >= self._next_due - 0.010))
+
+    def _schedule(self, frame: Frame) -> None:
+        """The detector runs on ``frame``: when the next run is due. The schedule advances by one
+        period per run, so a run that slipped by a frame (the detector was still busy) is made
+        up at the next frame and the rate holds at ``detect_hz`` while the CPU allows it; it never
+        falls more than half a period behind, so a slow detector does not run in bursts."""
+        period = 1.0 / self.detect_hz
+        nxt = frame.timestamp + period if self._next_due is None else self._next_due + period
+        self._next_due = max(nxt, frame.timestamp + period / 2)
 
     def _step(self, fn: Callable[[], TrackedFrame], what: str) -> TrackedFrame | None:
         with self._publish_lock:
@@ -256,7 +265,7 @@ class DetectionWorker:
                 due = self._due(frame)
                 if due:
                     self._detecting = True
-                    self._last_detect = frame.timestamp
+                    self._schedule(frame)
             if due:  # only this thread tracks, so the tracker is still at this frame here
                 ticket = self.pipeline.start_detection(frame)
                 with self._cv:
