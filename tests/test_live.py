@@ -502,18 +502,26 @@ def test_pipeline_track_detect_flag_overrides_detect_every() -> None:
 
 
 def test_a_detector_run_that_slipped_a_frame_is_made_up_at_the_next_one() -> None:
-    """The detector was still busy when frame 2 was due: it runs on frame 3 and again on frame 4
-    (the schedule advances by one period per run), so the rate stays at detect_hz."""
+    """The detector was still busy when a frame was due: the schedule advances by one period per
+    run, so the slipped runs are made up at the next frames and the rate stays at detect_hz."""
     from gazeintent.live import DetectionWorker
 
     p = Pipeline(_Prepared(), detector=lambda im: [], tracker=_tracker())
     worker = DetectionWorker(p, DropCounter(logging.getLogger("test")), detect_hz=15.0)
     worker.close()  # the scheduling rule alone, without the threads
-    runs = []
-    for i in range(9):
-        frame = _frame(i)
-        worker._detecting = i == 2  # the run started on frame 0 is still going at frame 2
-        if worker._due(frame):
-            worker._schedule(frame)
-            runs.append(i)
-    assert runs == [0, 3, 4, 6, 8]
+    def runs(busy: set[int]) -> list[int]:
+        worker._next_due = None
+        out = []
+        for i in range(13):
+            frame = _frame(i)
+            worker._detecting = i in busy  # a run started earlier is still going at this frame
+            if worker._due(frame):
+                worker._schedule(frame)
+                out.append(i)
+        return out
+
+    assert runs(set()) == [0, 2, 4, 6, 8, 10, 12]
+    assert runs({2}) == [0, 3, 4, 6, 8, 10, 12]  # made up at once
+    assert runs({2, 3}) == [0, 4, 5, 6, 8, 10, 12]  # two made up, back on schedule at frame 6
+    # a long stall: the schedule restarts at most one period behind (8 and 9 catch up), the rest is lost
+    assert runs({2, 3, 4, 5, 6}) == [0, 7, 8, 9, 11]

@@ -225,12 +225,13 @@ class DetectionWorker:
 
     def _schedule(self, frame: Frame) -> None:
         """The detector runs on ``frame``: when the next run is due. The schedule advances by one
-        period per run, so a run that slipped by a frame (the detector was still busy) is made
-        up at the next frame and the rate holds at ``detect_hz`` while the CPU allows it; it never
-        falls more than half a period behind, so a slow detector does not run in bursts."""
+        period per run, so runs that slipped (the detector was still busy when a frame was due)
+        are made up at the next frames and the rate holds at ``detect_hz`` while the CPU allows
+        it; it never falls more than one period behind, so a detector that is slow for a while
+        does not run flat out afterwards. Runs never overlap (one detector thread)."""
         period = 1.0 / self.detect_hz
         nxt = frame.timestamp + period if self._next_due is None else self._next_due + period
-        self._next_due = max(nxt, frame.timestamp + period / 2)
+        self._next_due = max(nxt, frame.timestamp)
 
     def _step(self, fn: Callable[[], TrackedFrame], what: str) -> TrackedFrame | None:
         with self._publish_lock:
