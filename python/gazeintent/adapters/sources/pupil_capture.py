@@ -8,10 +8,13 @@ plugin, ``blinks``).
 
 Threads: whoever services the sockets — :meth:`PupilCapture.read` itself by default, or a
 background receiver thread with ``threaded=True`` — turns gaze and blink messages into items at
-once and hands world frames to a *decoder* thread that keeps only the newest frame (JPEG
-decoding takes milliseconds and must never delay a gaze sample); decoded frames come back
-through a bounded queue, with an inproc ZMQ wake-up so a ``read`` waiting in ``poll`` returns
-them at once.
+once and hands world frames to a *decoder* thread (JPEG decoding takes milliseconds and must
+never delay a gaze sample). Every frame is decoded: frames wait for the decoder in a queue of
+``frame_backlog`` frames, so a decoder held up for a moment by a busy machine catches up instead
+of losing frames; only beyond that — the machine cannot keep up, and older frames would only
+make the boxes stale — is the oldest waiting frame dropped (``frame_skipped``). Decoded frames
+come back through a bounded queue (at most ``frame_backlog`` frames in it), with an inproc ZMQ
+wake-up so a ``read`` waiting in ``poll`` returns them at once.
 
 Liveness: every ``heartbeat_interval`` the socket owner sends ``t`` on its REQ socket. No answer
 within ``heartbeat_timeout`` means Capture is gone: the REQ socket is thrown away (a REQ socket
@@ -52,6 +55,7 @@ import os
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import replace
 from typing import Any
 
@@ -259,6 +263,18 @@ class PupilCapture(GazeSource):
         from one thread only, and keep calling it (heartbeats happen there). ``True``: a
         background receiver thread services them; ``read`` may then be called from any thread
         and liveness is tracked even while nobody reads.
+    frame_backlog:
+        World frames (still JPEG) that may wait for the decoder; beyond that the oldest waiting
+        one is dropped and counted as ``frame_skipped``. 4 (133 ms at 30 fps) rides out a
+        decoder stalled for a moment; a longer backlog would only make every later frame late.
+        As many decoded frames at most wait to be read (memory stays bounded when the consumer
+        stalls: the decoder then waits, and the JPEG backlog drops).
+    decoder_niceness:
+        Nice value added to the decoder thread (Linux). 0 (default): the decoder competes on
+        equal terms — at +10, as before, other processes' work on a loaded 2-core machine
+        starved it and most 1600×1200 frames were dropped (docs/benchmarks.md, "Live loop on
+        the real Neon clip"); the gaze path does not need it lower, a thread woken for one
+        sample preempts the decoder anyway.
     """
 
     def __init__(
@@ -273,10 +289,14 @@ class PupilCapture(GazeSource):
         heartbeat_timeout: float = 1.0,
         queue_size: int = 2048,
         threaded: bool = False,
+        frame_backlog: int = 4,
+        decoder_niceness: int = 0,
     ) -> None:
         _deps.check()
         if not topics:
             raise ValueError("topics must name at least one backbone topic")
+        if frame_backlog < 1:
+            raise ValueError(f"frame_backlog must be ≥ 1, got {frame_backlog!r}")
         if frame_size is None and not any("frame.world".startswith(t) or t.startswith("frame") for t in topics):
             raise ValueError("without 'frame.world' in topics, frame_size=(width, height) is needed "
                              "to convert normalised gaze to pixels")
@@ -319,7 +339,10 @@ class PupilCapture(GazeSource):
         self._remote = remote
         self._sub = self._open_sub()
         self._state = "connected"
-        self._frame_slot: tuple[dict[str, Any], bytes, float] | None = None
+        self._frames_waiting: deque[tuple[dict[str, Any], bytes, float]] = deque()
+        self._frame_backlog = int(frame_backlog)
+        self._frames_out = threading.Semaphore(self._frame_backlog)  # decoded frames not yet read
+        self._decoder_niceness = int(decoder_niceness)
         self._frame_cv = threading.Condition()
         # The decoder wakes a receiver blocked in zmq poll through this inproc pair.
         self._wake_url = f"inproc://gazeintent-pupil-frames-{id(self)}"
@@ -400,7 +423,8 @@ class PupilCapture(GazeSource):
             log.info("Pupil clock jumped forward %.3f s (timestamps follow it)", jump)
 
     # -- receiving --------------------------------------------------------------------
-    def _emit(self, item: Item, shift: float = 0.0) -> None:
+    def _emit(self, item: Item, shift: float = 0.0) -> bool:
+        """Deliver ``item`` (True) or count why not (False)."""
         if shift:
             item = replace(item, timestamp=item.timestamp + shift)
         kind = item_kind(item)
@@ -411,13 +435,19 @@ class PupilCapture(GazeSource):
             self._drops.drop("out_of_order", f"{kind} timestamp {item.timestamp!r} went backwards")
             if last is not None and last - item.timestamp > EPOCH_TOLERANCE and self._state == "connected":
                 self._next_beat = 0.0  # maybe the clock was set back: check it now, not at the next beat
-            return
+            return False
         try:
             self._queue.put_nowait(item)
         except queue.Full:
             self._drops.drop("queue_full", "consumer is not reading fast enough")
-            return
+            return False
         self._received[item_kind(item)] += 1
+        return True
+
+    def _delivered(self, item: Item | None) -> Item | None:
+        if type(item) is Frame:
+            self._frames_out.release()  # a decoded frame left the queue: the decoder may add one
+        return item
 
     def handle_message(self, parts: list[bytes]) -> None:
         """Parse one multipart backbone message and deliver its item (or count the drop)."""
@@ -456,10 +486,12 @@ class PupilCapture(GazeSource):
             if self._fixed_size is None and w > 0 and h > 0:
                 self._frame_size = (w, h)
             with self._frame_cv:
-                if self._frame_slot is not None:
-                    self._drops.drop("frame_skipped", "decoder busy; newer frame replaces it")
+                if len(self._frames_waiting) >= self._frame_backlog:
+                    self._frames_waiting.popleft()
+                    self._drops.drop("frame_skipped", f"decoder {self._frame_backlog} frames behind; "
+                                     "the oldest waiting frame is dropped")
                 # the epoch is decided now, on arrival: the decoder may run after a clock switch
-                self._frame_slot = (payload, bytes(parts[2]), self._shift_for(payload.get("timestamp")))
+                self._frames_waiting.append((payload, bytes(parts[2]), self._shift_for(payload.get("timestamp"))))
                 self._frame_cv.notify()
         elif topic.startswith("blinks"):
             ev = parse_blink(payload)
@@ -476,25 +508,35 @@ class PupilCapture(GazeSource):
             self._received["other"] += 1
 
     def _decode_loop(self) -> None:
-        _lower_thread_priority()
+        if self._decoder_niceness:
+            _lower_thread_priority(self._decoder_niceness)
         wake = self._ctx.socket(zmq.PAIR)
         wake.setsockopt(zmq.LINGER, 0)
         wake.connect(self._wake_url)
         try:
             while not self._closed:
                 with self._frame_cv:
-                    while self._frame_slot is None and not self._closed:
+                    while not self._frames_waiting and not self._closed:
                         self._frame_cv.wait(0.1)
-                    slot, self._frame_slot = self._frame_slot, None
+                    slot = self._frames_waiting.popleft() if self._frames_waiting else None
                 if slot is None:
-                    continue  # type: ignore[unreachable]  # close() runs in another thread
+                    continue  # closed while waiting
                 payload, data, shift = slot
+                # At most frame_backlog decoded frames (5.8 MB each at 1600×1200) wait to be read:
+                # a consumer that stalls makes frames wait as JPEGs (and then drop), not as images.
+                while not self._frames_out.acquire(timeout=0.1):
+                    if self._is_closed():  # set by close() in another thread
+                        return
                 try:
-                    self._emit(decode_frame(payload, data), shift)
+                    delivered = self._emit(decode_frame(payload, data), shift)
                 except MalformedMessage as e:
+                    delivered = False
                     self._drops.drop(e.reason, str(e))
                 except Exception as e:
+                    delivered = False
                     self._drops.drop("bad_image", repr(e))
+                if not delivered:
+                    self._frames_out.release()
                 else:
                     try:
                         wake.send(b"", zmq.NOBLOCK)
@@ -608,19 +650,23 @@ class PupilCapture(GazeSource):
             raise EndOfStream("source closed")
         if self._threaded:
             try:
-                return self._queue.get(timeout=timeout)
+                return self._delivered(self._queue.get(timeout=timeout))
             except queue.Empty:
                 return None
         end = None if timeout is None else time.monotonic() + timeout
         while True:
             try:
-                return self._queue.get_nowait()
+                return self._delivered(self._queue.get_nowait())
             except queue.Empty:
                 pass
             left = 0.05 if end is None else end - time.monotonic()
             if left <= 0 or self._closed:
                 return None
             self._service(min(left, 0.05))
+
+    def _is_closed(self) -> bool:
+        # A method, so that a type checker does not narrow the flag another thread sets.
+        return self._closed
 
     def close(self) -> None:
         """Stop the threads and close the sockets (idempotent). Without ``threaded``, call it
