@@ -31,6 +31,7 @@ import argparse
 import statistics
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -122,24 +123,16 @@ def run_ab(quick: bool = False) -> list[dict]:
 
     import gazeintent.method.hypothesis as hyp_mod
 
-    fast_names = ("RadialEmd", "hypothetic_gaze_batch")
-    if not all(hasattr(gazeintent, n) for n in (*fast_names, "seed_sequence_state")):
-        print("[pipeline] the extension has no fast-path kernels: no A/B")
-        return []
-
     @contextlib.contextmanager
-    def reference():
-        saved = {n: getattr(gazeintent, n) for n in fast_names}
+    def reference() -> Iterator[None]:
+        # Classifiers built inside use the per-object numpy distances, hypotheses come box by
+        # box from the two kernels, and seeds from numpy's SeedSequence.
         seeds = hyp_mod._seed_words
-        for n in fast_names:
-            delattr(gazeintent, n)
-        hyp_mod._seed_words = None
+        hyp_mod.FUSED, hyp_mod._seed_words = False, None
         try:
             yield
         finally:
-            for n, f in saved.items():
-                setattr(gazeintent, n, f)
-            hyp_mod._seed_words = seeds
+            hyp_mod.FUSED, hyp_mod._seed_words = True, seeds
 
     img = table_scene().image
     rng = np.random.default_rng(2)
