@@ -152,7 +152,7 @@ fn saliency_vsf<'py>(
 /// Args:
 ///     saliency: ``H×W`` float32 map (e.g. from :func:`saliency_vsf`), all values finite.
 ///     l: how many of the most salient pixels to draw from, ``1 ≤ l ≤ H·W``.
-///     k: how many points to draw, ``1 ≤ k ≤ l``.
+///     k: how many points to draw, ``k ≥ 1`` (drawn with replacement, so ``k`` may exceed ``l``).
 ///     seed: any integer in ``[0, 2**64)``.
 ///
 /// Returns:
@@ -162,8 +162,8 @@ fn saliency_vsf<'py>(
 /// Raises:
 ///     TypeError: ``saliency`` is neither float32 nor a dtype numpy casts to it safely
 ///         (float16, (u)int8, (u)int16); ``l``/``k``/``seed`` not ints.
-///     ValueError: not 2-D, empty, a NaN/inf value, ``k < 1``, ``l < 1``, ``k > l``,
-///         ``l > H·W``, seed out of range.
+///     ValueError: not 2-D, empty, a NaN/inf value, ``k < 1``, ``l < 1``, ``l > H·W``,
+///         seed out of range.
 ///
 /// The GIL is released while the points are drawn.
 #[pyfunction]

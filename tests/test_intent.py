@@ -304,3 +304,24 @@ def test_reference_radial_emd_equals_closed_form(scene):
     gs = (np.floor(np.hypot(g[:, 0] - cup.center[0], g[:, 1] - cup.center[1]) / diag / bw) + 0.5) * bw
     expect = ref.emd_1d(hs, np.ones_like(hs), gs, np.ones_like(gs))
     assert d.distances[cup.track_id] == pytest.approx(expect, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_a_textured_box_smaller_than_k_pixels_gets_its_k_points(monkeypatch: pytest.MonkeyPatch, fused: bool) -> None:
+    """A far object can be a 5×5 px box: fewer pixels than k. Its k points are drawn with
+    replacement among them (it used to raise "k: 40 exceeds l = 25" and lose the sample)."""
+    from gazeintent.method import hypothesis
+
+    monkeypatch.setattr(hypothesis, "FUSED", fused)
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, size=(120, 160, 3), dtype=np.uint8)
+    clf = GazeEMD(seed=1)
+    assert clf.k > 25
+    tiny = Detection(50, 40, 55, 45, "cup", 0.9, 41, 7)  # 5×5 px of noise: textured, not flat
+    big = Detection(90, 30, 150, 100, "cat", 0.9, 15, 8)
+    decision = clf.update(Frame(0.0, 0, img), [tiny, big], [GazeSample(0.0, 52.0, 42.0, 1.0)])
+    assert decision is not None and set(decision.distances) == {7, 8}
+    hyp = clf.cache.get(7, tiny, None)  # cached by the update: no frame needed
+    assert hyp is not None and hyp.offsets.shape == (clf.k, 2)
+    # Every point lies on one of the box's 25 pixels, relative to its centre.
+    assert np.all(np.abs(hyp.offsets) <= 2.5)

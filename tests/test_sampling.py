@@ -85,7 +85,6 @@ GOOD = np.ones((5, 6), np.float32)
     [
         ((GOOD, 10, 0, 1), ValueError, "k"),
         ((GOOD, 0, 1, 1), ValueError, "l"),
-        ((GOOD, 5, 6, 1), ValueError, "k"),
         ((GOOD, 31, 2, 1), ValueError, "l"),
         ((GOOD, 5, 2, -1), ValueError, "seed"),
         ((GOOD, 5, 2, 2**64), ValueError, "seed"),
@@ -114,8 +113,9 @@ def test_fuzz_valid_or_clean_error(h: int, w: int, seed: int, l: int, k: int, le
     try:
         pts = gazeintent.sample_hypothetic_gaze(sal, l, k, seed)
     except ValueError:
-        assert not (1 <= k <= l <= h * w)
+        assert not (k >= 1 and 1 <= l <= h * w)
         return
-    assert 1 <= k <= l <= h * w
+    # k may exceed l: the draws repeat pixels of the top l (a box smaller than k pixels).
+    assert k >= 1 and 1 <= l <= h * w
     assert pts.shape == (k, 2)
     assert {(int(x), int(y)) for x, y in pts} <= top_l_pixels(sal, l)

@@ -79,7 +79,7 @@ def sample_hypothetic_gaze(
     Args:
         saliency: ``H×W`` float32 map (e.g. from :func:`saliency_vsf`), all values finite.
         l: how many of the most salient pixels to draw from, ``1 ≤ l ≤ H·W``.
-        k: how many points to draw, ``1 ≤ k ≤ l``.
+        k: how many points to draw, ``k ≥ 1`` (drawn with replacement, so ``k`` may exceed ``l``).
         seed: any integer in ``[0, 2**64)``.
 
     Returns:
@@ -89,7 +89,7 @@ def sample_hypothetic_gaze(
     Raises:
         TypeError: ``saliency`` is neither float32 nor a dtype numpy casts to it safely
             (float16, (u)int8, (u)int16); ``l``/``k``/``seed`` not ints.
-        ValueError: not 2-D, empty, a NaN/inf value, ``k < 1``, ``l < 1``, ``k > l``, ``l > H·W``,
+        ValueError: not 2-D, empty, a NaN/inf value, ``k < 1``, ``l < 1``, ``l > H·W``,
             seed out of range.
 
     The GIL is released while the points are drawn.

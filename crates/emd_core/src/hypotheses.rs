@@ -379,7 +379,7 @@ mod tests {
             y1: 10,
         }];
         assert!(hypothetic_gaze_batch(&img, &empty, 50, 3, &[1], &mut pts, &mut ws).is_err());
-        // k larger than a patch's pixels: the sampler's own error.
+        // k larger than a patch's pixels: drawn with replacement, exactly as box by box.
         let tiny = [Crop {
             x0: 0,
             y0: 0,
@@ -393,7 +393,13 @@ mod tests {
             "the 3×3 noise patch is not flat"
         );
         let mut pts10 = vec![0.0; 2 * 10];
-        assert!(hypothetic_gaze_batch(&img, &tiny, 50, 10, &[1], &mut pts10, &mut ws).is_err());
+        let r = hypothetic_gaze_batch(&img, &tiny, 50, 10, &[1], &mut pts10, &mut ws).unwrap();
+        assert_eq!(r, vec![PatchResult::Drawn]);
+        let want = one_by_one(&data, 20, 1, tiny[0], 50, 10, 1)
+            .unwrap()
+            .unwrap();
+        let got: Vec<[f64; 2]> = pts10.chunks(2).map(|p| [p[0], p[1]]).collect();
+        assert_eq!(got, want);
         // A stride that does not fit the buffer.
         let bad = RawImage {
             row_stride: 30,
@@ -430,7 +436,7 @@ mod tests {
             let mut ws = HypothesisWorkspace::new();
             let want: Result<Vec<_>> = crops.iter().zip(&seeds).map(|(c, &s)| one_by_one(&data, w, ch, *c, l, k, s)).collect();
             let r = hypothetic_gaze_batch(&img, &crops, l, k, &seeds, &mut pts, &mut ws);
-            // k > l: the first refusing box's error, as box by box.
+            // An error (none expected for these crops): the first refusing box's, as box by box.
             let (want, r) = match (want, r) {
                 (Err(a), Err(b)) => { prop_assert_eq!(a, b); return Ok(()); }
                 (want, r) => (want.unwrap(), r.unwrap()),

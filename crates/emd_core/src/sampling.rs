@@ -288,7 +288,8 @@ pub fn rank_from_normal(z: f64, l: usize) -> usize {
 /// coordinates (x = column, y = row, pixel centres at integers), reproducible for a given `seed`.
 ///
 /// Errors: empty map or `width·height ≠ saliency.len()`, non-finite saliency, `l == 0`,
-/// `k == 0`, `k > l`, `l > H·W`.
+/// `k == 0`, `l > H·W`. Draws are with replacement (each picks a rank), so `k` may exceed `l`:
+/// a box smaller than `k` pixels still gets its `k` points.
 pub fn sample_hypothetic_gaze(
     saliency: &[f32],
     height: usize,
@@ -311,9 +312,6 @@ pub fn sample_hypothetic_gaze(
     }
     if k == 0 {
         return Err(CoreError::invalid("k", "must be at least 1"));
-    }
-    if l > 0 && k > l {
-        return Err(CoreError::invalid("k", format!("{k} exceeds l = {l}")));
     }
     let top = top_l_indices(saliency, l)?;
     Ok(draw_points(&top, width, k, seed))
@@ -415,7 +413,6 @@ mod tests {
         };
         assert_eq!(arg(sample_hypothetic_gaze(&s, 3, 4, 5, 0, 1)), "k");
         assert_eq!(arg(sample_hypothetic_gaze(&s, 3, 4, 0, 1, 1)), "l");
-        assert_eq!(arg(sample_hypothetic_gaze(&s, 3, 4, 5, 6, 1)), "k");
         assert_eq!(arg(sample_hypothetic_gaze(&s, 3, 4, 13, 2, 1)), "l");
         assert_eq!(arg(sample_hypothetic_gaze(&s, 4, 4, 5, 2, 1)), "saliency");
         assert_eq!(arg(sample_hypothetic_gaze(&[], 0, 4, 5, 2, 1)), "saliency");
@@ -424,6 +421,21 @@ mod tests {
         assert_eq!(arg(sample_hypothetic_gaze(&bad, 3, 4, 5, 2, 1)), "saliency");
         bad[7] = f32::INFINITY;
         assert_eq!(arg(sample_hypothetic_gaze(&bad, 3, 4, 5, 2, 1)), "saliency");
+    }
+
+    #[test]
+    fn more_points_than_kept_pixels_repeat_them() {
+        // 12 pixels, l = 5, k = 40: every point is one of the 5 most salient pixels.
+        let s: Vec<f32> = (0..12).map(|i| i as f32 / 11.0).collect();
+        let pts = sample_hypothetic_gaze(&s, 3, 4, 5, 40, 7).unwrap();
+        assert_eq!(pts.len(), 40);
+        let top: Vec<[f64; 2]> = (7..12).map(|i| [(i % 4) as f64, (i / 4) as f64]).collect();
+        assert!(pts.iter().all(|p| top.contains(p)), "{pts:?}");
+        // The first points are those of a smaller k with the same seed (one draw per point).
+        assert_eq!(
+            sample_hypothetic_gaze(&s, 3, 4, 5, 3, 7).unwrap(),
+            pts[..3].to_vec()
+        );
     }
 
     #[test]
