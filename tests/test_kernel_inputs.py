@@ -142,3 +142,10 @@ def test_zero_dim_input_stays_zero_dim() -> None:
         core.emd(np.array(0.0), np.array(1.0), np.zeros(1), np.ones(1))
     with pytest.raises(ValueError, match=r"w_a: expected ndim in \[1\], got shape \[\]"):
         core.emd(np.zeros(1), np.array(1, np.int32), np.zeros(1), np.ones(1))
+
+
+def test_emd_refuses_costs_that_overflow_float64() -> None:
+    """Every entry finite, the transport cost not: a ValueError naming ``cost``, not -inf."""
+    cost = np.array([[1e308, -1e308], [-1e308, 1e308]])
+    with pytest.raises(ValueError, match="cost: the ground distances are too large"):
+        core.emd(None, np.ones(2), None, np.ones(2), cost=cost)

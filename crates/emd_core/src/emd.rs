@@ -471,8 +471,22 @@ impl Solver {
                 }
             }
         }
+        let arg = if matches!(ground, Ground::Cost(_)) {
+            "cost"
+        } else {
+            "pos_a"
+        };
         self.setup(wa, wb, sa, sb, ground);
-        self.solve()
+        let d = self.solve()?;
+        // Finite inputs can still overflow float64 on the way (ground distances or dual
+        // potentials of magnitude near 1e308): refuse rather than return ±inf or NaN.
+        if !d.is_finite() {
+            return Err(CoreError::invalid(
+                arg,
+                format!("the ground distances are too large for float64: the transport cost came out {d}; rescale them"),
+            ));
+        }
+        Ok(d)
     }
 
     /// The optimal flow of the last successful solve, `m_orig × n_orig` row-major in the caller's

@@ -545,3 +545,20 @@ fn column_locators_agree() {
         }
     }
 }
+
+#[test]
+fn overflowing_costs_are_refused_not_returned_as_inf() {
+    // Every entry finite, but the transport cost (and the duals) overflow float64.
+    let c = [1e308, -1e308, -1e308, 1e308];
+    let e = emd(&[1.0, 1.0], &[1.0, 1.0], Ground::Cost(&c)).unwrap_err();
+    assert!(e.to_string().starts_with("cost"), "{e}");
+    // Positions whose distances overflow.
+    let e = emd(&[1.0], &[1.0], pts(&[-1e308], &[1e308], 1)).unwrap_err();
+    assert!(e.to_string().starts_with("pos_a"), "{e}");
+    // Large but representable costs still solve.
+    let c = [1e300, 0.0, 0.0, 1e300];
+    assert_eq!(
+        emd(&[1.0, 1.0], &[1.0, 1.0], Ground::Cost(&c)).unwrap(),
+        0.0
+    );
+}
