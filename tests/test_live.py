@@ -361,9 +361,11 @@ def test_worker_tracks_every_frame_and_runs_the_detector_at_its_rate() -> None:
 
     seen: list[int] = []
     tracked = {i: threading.Event() for i in range(30)}
+    ran = threading.Event()
 
     def detector(image: np.ndarray) -> list[Any]:
         seen.append(int(image[0, 0, 0]))
+        ran.set()
         return [_moving_box(int(image[0, 0, 0]))]
 
     p = Pipeline(_Prepared(), detector=detector, tracker=_tracker())
@@ -380,12 +382,21 @@ def test_worker_tracks_every_frame_and_runs_the_detector_at_its_rate() -> None:
         for i in range(30):  # as a camera delivers them: the next once this one is tracked
             worker.submit(_frame(i))
             assert tracked[i].wait(10.0)
+        # On a loaded machine the detector thread may not have been scheduled yet: close() drops
+        # a run that has not started, so wait (bounded) for the first one.
+        assert ran.wait(10.0)
     finally:
         worker.close()
     carried = [i for i, _ in p.classifier.prepared]
     assert sorted(set(carried)) == list(range(30))  # every frame
     assert seen and seen[0] == 0
-    assert all(b - a >= 2 for a, b in zip(seen, seen[1:]))  # at most every other frame: ≤ 15 Hz
+    # At most 15 Hz: the k-th run is on a frame at least k periods (less the 10 ms of slack)
+    # after the first. A run that slipped because the machine was busy may be made up on the
+    # very next frame (test_a_detector_run_that_slipped_a_frame_is_made_up_at_the_next_one), so
+    # "every other frame" holds only on average; this bound holds under any load.
+    assert all(b > a for a, b in zip(seen, seen[1:]))  # in order, never twice on one frame
+    assert all(i / 30.0 >= k / 15.0 - 0.010 for k, i in enumerate(seen)), seen
+    assert len(seen) <= 15
     assert worker.dropped == 0 and worker.tracked == 30 and p.counters.detector_runs == len(seen)
 
 
