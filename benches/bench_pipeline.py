@@ -127,12 +127,11 @@ def run_ab(quick: bool = False) -> list[dict]:
     def reference() -> Iterator[None]:
         # Classifiers built inside use the per-object numpy distances, hypotheses come box by
         # box from the two kernels, and seeds from numpy's SeedSequence.
-        seeds = hyp_mod._seed_words
-        hyp_mod.FUSED, hyp_mod._seed_words = False, None
+        hyp_mod.FUSED = False
         try:
             yield
         finally:
-            hyp_mod.FUSED, hyp_mod._seed_words = True, seeds
+            hyp_mod.FUSED = True
 
     img = table_scene().image
     rng = np.random.default_rng(2)

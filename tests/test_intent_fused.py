@@ -34,7 +34,6 @@ def reference_paths(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     by box from the two kernels, and seeds from numpy's SeedSequence."""
     with monkeypatch.context() as m:
         m.setattr(hypothesis, "FUSED", False)
-        m.setattr(hypothesis, "_seed_words", None)
         yield
 
 

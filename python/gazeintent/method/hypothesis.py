@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,10 +38,10 @@ __all__ = [
     "validate_frame",
 ]
 
-# The fused kernels (the saliency and sampling of all changed boxes of a frame in one call, and
-# GazeEMD's per-sample radial EMD of all objects in one call) and the per-box / per-object
-# reference paths give bit-identical results (tests/test_intent_fused.py). False selects the
-# references, which the tests compare against.
+# The fast kernels (the saliency and sampling of all changed boxes of a frame in one call,
+# GazeEMD's per-sample radial EMD of all objects in one call, the seed words in Rust) and the
+# per-box / per-object / numpy reference paths give bit-identical results
+# (tests/test_intent_fused.py). False selects the references, which the tests compare against.
 FUSED = True
 
 log = logging.getLogger(__name__)
@@ -245,11 +245,12 @@ class HypothesisCache:
     def _seed(self, track_id: int, n: int) -> int:
         """A distinct, reproducible stream per (seed, track, recomputation): the first word of
         ``numpy.random.SeedSequence([seed, track_id & 0xFFFFFFFF, n])``, from the kernel
-        ``seed_sequence_state`` (the same words, without numpy's per-call object) when built."""
+        ``seed_sequence_state`` (the same words, without numpy's per-call object) unless
+        :data:`FUSED` is False."""
         entropy = [self.seed, track_id & 0xFFFFFFFF, n]
-        if _seed_words is not None and self.seed >= 0:
+        if FUSED and self.seed >= 0:
             try:
-                return int(_seed_words(entropy)[0])
+                return int(seed_sequence_state(entropy)[0])
             except OverflowError:  # a seed of 2**128 or more: numpy takes any size
                 pass
         return int(np.random.SeedSequence(entropy).generate_state(1)[0])
@@ -313,6 +314,3 @@ class HypothesisCache:
             self._stale.discard(tid)
             self.version += 1
 
-
-# numpy's SeedSequence words, from the Rust kernel (None: numpy's own SeedSequence, the reference).
-_seed_words: Callable[..., list[int]] | None = seed_sequence_state
