@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from gazeintent.apps import realdata as rd
+from gazeintent.apps.data_paths import DATA_ENV
 from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.types import GazeSample
 
@@ -198,11 +199,11 @@ def test_read_neon_calibration_format(tmp_path):
 
 
 def test_missing_data_names_the_env_var(tmp_path, monkeypatch):
-    monkeypatch.setenv(rd.DATA_ENV, str(tmp_path / "nope"))
-    with pytest.raises(FileNotFoundError, match=rd.DATA_ENV):
+    monkeypatch.setenv(DATA_ENV, str(tmp_path / "nope"))
+    with pytest.raises(FileNotFoundError, match=DATA_ENV):
         rd.load_clip(rd.NEON_CLIP)
-    monkeypatch.setenv(rd.DATA_ENV, str(tmp_path))
-    with pytest.raises(FileNotFoundError, match=rd.DATA_ENV):
+    monkeypatch.setenv(DATA_ENV, str(tmp_path))
+    with pytest.raises(FileNotFoundError, match=DATA_ENV):
         rd.load_clip(rd.PI_CLIP)
     with pytest.raises(ValueError):
         rd.load_clip("no_such_clip", data_dir=tmp_path)

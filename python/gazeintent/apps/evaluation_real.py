@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from gazeintent.apps import realdata
+from gazeintent.apps import data_paths, realdata
 from gazeintent.apps.realdata import NOTHING, RealClip
 from gazeintent.method import classifiers
 from gazeintent.method.boxes import box_iou_matrix
@@ -439,7 +439,7 @@ def evaluate(
     """
     t0 = time.perf_counter()
     try:
-        realdata.resolve_data_dir(data_dir)
+        data_paths.data_dir(data_dir)
     except FileNotFoundError as e:
         return {"skipped": str(e)}
     methods = list(methods) if methods is not None else method_names()

@@ -62,7 +62,6 @@ __all__ = [
     "CLIPS",
     "NEON_CLIP",
     "PI_CLIP",
-    "DATA_ENV",
     "NOTHING",
     "COCO_CLASS",
     "PI_WORLD_1088x1080",
@@ -71,7 +70,6 @@ __all__ = [
     "Look",
     "LookLatency",
     "load_clip",
-    "resolve_data_dir",
     "read_neon_calibration",
     "read_labels",
     "read_hand_boxes",
@@ -93,7 +91,6 @@ __all__ = [
 NEON_CLIP = "neon_scene_phone_clip"
 PI_CLIP = "gazeclassify_pupil_invisible"
 CLIPS = (NEON_CLIP, PI_CLIP)
-DATA_ENV = data_paths.DATA_ENV
 NOTHING = "none"
 # COCO class of each labelled object (what a COCO detector would call it).
 COCO_CLASS = {"cell phone": "cell phone", **{f"person_{k}": "person" for k in range(1, 10)}}
@@ -116,11 +113,6 @@ PI_OVERLAY_TEXT_BOX = (20, -24, 92, 14)
 
 # --------------------------------------------------------------------------------------------
 # locating and reading the data
-
-
-def resolve_data_dir(data_dir: str | os.PathLike[str] | None = None) -> Path:
-    """The folder holding the clip folders (:func:`gazeintent.apps.data_paths.data_dir`)."""
-    return data_paths.data_dir(data_dir)
 
 
 def _data_rows(path: Path) -> list[dict[str, str]]:
@@ -375,7 +367,7 @@ def load_clip(
     cache_size: int = 8,
     labels_dir: str | os.PathLike[str] | None = None,
 ) -> RealClip:
-    """Load ``name`` (one of :data:`CLIPS`) from ``data_dir`` (see :func:`resolve_data_dir`) with
+    """Load ``name`` (one of :data:`CLIPS`) from ``data_dir`` (see :func:`gazeintent.apps.data_paths.data_dir`) with
     its ground truth from ``labels_dir`` (default: the repository's ``tests/data``).
 
     ``preload=True`` decodes every frame at once (Neon: 144 × 1600×1200×3 ≈ 830 MB); otherwise
@@ -384,10 +376,10 @@ def load_clip(
     """
     if name not in CLIPS:
         raise ValueError(f"unknown clip {name!r}; known: {', '.join(CLIPS)}")
-    root = resolve_data_dir(data_dir)
+    root = data_paths.data_dir(data_dir)
     d = root / name
     if not d.is_dir():
-        raise FileNotFoundError(f"{d} does not exist (set ${DATA_ENV} to the folder holding {name}/)")
+        raise FileNotFoundError(f"{d} does not exist (set ${data_paths.DATA_ENV} to the folder holding {name}/)")
     ldir = Path(labels_dir) if labels_dir is not None else REPO_TESTS_DATA
     clip = _load_neon(d, ldir) if name == NEON_CLIP else _load_pi(d, ldir)
     clip.cache_size = cache_size
