@@ -229,7 +229,7 @@ class Pipeline:
             self.counters.frames += 1
             due = (self.counters.frames - 1) % self.detect_every == 0 if detect is None else detect
             if detections is None and self.detector is not None and due:
-                detections = list(self.detector(frame.image))
+                detections = self.detect(frame)
                 self.counters.detector_runs += 1
             if detections is None:
                 if self.tracker is None:
@@ -237,15 +237,7 @@ class Pipeline:
                 else:
                     objects = self.tracker.predict(frame.timestamp)
             else:
-                dets = list(detections)
-                if self.merge:
-                    from gazeintent.method.tracking import merge_duplicates
-
-                    dets = merge_duplicates(dets)
-                if self.tracker is not None:
-                    objects = self.tracker.update(dets, frame.timestamp)
-                else:
-                    objects = [d if d.track_id is not None else d.with_track(i) for i, d in enumerate(dets)]
+                objects = self._identify(self.tracker, detections, frame.timestamp)
             if self._prepare is not None:
                 self._prepare(frame, objects)
             self._last_tracked = frame
@@ -277,18 +269,11 @@ class Pipeline:
         newest frame tracked since (that frame's objects, with ``prepare`` done) and make it
         the pipeline's tracker."""
         with self._track_lock:
-            dets = list(detections)
-            if self.merge:
-                from gazeintent.method.tracking import merge_duplicates
-
-                dets = merge_duplicates(dets)
             self.counters.detector_runs += 1
             frame = ticket.frame
             latest = self._last_tracked if self._last_tracked is not None else frame
-            if ticket.tracker is None:
-                objects = [d if d.track_id is not None else d.with_track(i) for i, d in enumerate(dets)]
-            else:
-                objects = ticket.tracker.update(dets, frame.timestamp)
+            objects = self._identify(ticket.tracker, detections, frame.timestamp)
+            if ticket.tracker is not None:
                 if latest.timestamp > frame.timestamp:
                     objects = ticket.tracker.predict(latest.timestamp)
                 self.tracker = ticket.tracker
@@ -296,6 +281,18 @@ class Pipeline:
                 self._prepare(latest, objects)
             self._last_tracked = latest
             return TrackedFrame(latest, tuple(objects))
+
+    def _identify(self, tracker: Tracker | None, detections: Sequence[Detection], t: float) -> list[Detection]:
+        """``detections`` merged (nested boxes of one class) and given ids: by ``tracker``,
+        updated to time ``t``, or without one in their order (ids they carry are kept)."""
+        dets = list(detections)
+        if self.merge:
+            from gazeintent.method.tracking import merge_duplicates
+
+            dets = merge_duplicates(dets)
+        if tracker is None:
+            return [d if d.track_id is not None else d.with_track(i) for i, d in enumerate(dets)]
+        return tracker.update(dets, t)
 
     # -- the step ---------------------------------------------------------------------------
     def feed(self, item: PipelineItem) -> Step:
