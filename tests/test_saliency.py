@@ -12,7 +12,6 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import gazeintent
-from gazeintent.apps.data_paths import shared_data_dir
 
 cv2 = pytest.importorskip("cv2", reason="OpenCV (cv2) is not installed")
 
@@ -21,11 +20,6 @@ needs_cv2_saliency = pytest.mark.skipif(
     not HAS_SALIENCY,
     reason="cv2.saliency missing: the OpenCV cross-check needs opencv-contrib-python-headless",
 )
-
-
-def shared_data() -> Path:
-    """The data folder (``$GAZEINTENT_DATA`` or ``<repo>/../shared/data``); a missing path when absent."""
-    return shared_data_dir() or Path("/nonexistent/gazeintent-data")
 
 
 def opencv_vsf(image: np.ndarray) -> np.ndarray:
@@ -61,10 +55,10 @@ def test_identical_to_opencv_on_photographs(name: str) -> None:
 
 
 @needs_cv2_saliency
-def test_identical_to_opencv_on_neon_scene_frame() -> None:
-    video = shared_data() / "neon_scene_phone_clip" / "raw" / "Neon Scene Camera v1 ps1.mp4"
+def test_identical_to_opencv_on_neon_scene_frame(shared_data: Path) -> None:
+    video = shared_data / "neon_scene_phone_clip" / "raw" / "Neon Scene Camera v1 ps1.mp4"
     if not video.exists():
-        pytest.skip(f"{video} not found: ../shared/data not present")
+        pytest.skip(f"{video} not found in the data folder")
     cap = cv2.VideoCapture(str(video))
     try:
         frames = []
