@@ -305,8 +305,8 @@ def interaction_experiment(cfg: EvalConfig, progress: bool = True) -> dict[str, 
         rng = np.random.default_rng([ps, 77])
         script, intended = interaction_script(ids, cfg.attempts, rng)
         rec = simulate(scene, script, make_participant(ps * 10 + 9, duration_hint=cfg.attempts * 4.0))
-        classifiers: dict[str, Classifier] = {"emd": GazeEMD(seed=ps), "model": default_classifier(camera(), seed=ps)}
-        res = run_recording(rec, classifiers, confirmers={meth: GestureConfirmer() for meth in INTERACTION_METHODS})
+        res = run_recording(rec, default_classifiers(ps, methods=INTERACTION_METHODS),
+                            confirmers={meth: GestureConfirmer() for meth in INTERACTION_METHODS})
         row: dict[str, Any] = {}
         for meth in INTERACTION_METHODS:
             m = match_selections(res[meth].selections, rec.closures)
