@@ -63,18 +63,23 @@ def test_sticky_one_outlier_does_not_switch_but_a_look_does():
 
 
 def test_hysteresis_holds_the_decision_until_a_challenger_leads_clearly():
-    # Gaze between A and B that keeps drifting across the midpoint: the plain MAP follows every
-    # crossing; with hysteresis the decision holds until the posterior favours the other object
-    # by the margin, so it changes less often — and a real look still switches it.
-    geom = box_geometry([A, B], [1, 2], CAM)
-    mid = (600.0, 360.0)
-    wobble = [(mid[0] + (-250.0 if (i // 6) % 2 else 250.0), mid[1]) for i in range(240)]
+    # Two touching boxes and a gaze wobbling ±30 px across their shared edge every 60 ms: the
+    # plain MAP follows the crossings; with hysteresis the decision holds until the posterior
+    # favours the other object by the margin, so it changes less often — and a real look still
+    # switches it.
+    left = Detection(200.0, 260.0, 400.0, 460.0, "cup", track_id=1)
+    right = Detection(400.0, 260.0, 600.0, 460.0, "cat", track_id=2)
+    geom = box_geometry([left, right], [1, 2], CAM)
+    wobble = [(400.0 + (-30.0 if (i // 12) % 2 else 30.0), 360.0) for i in range(240)]
+    # Evidence and rates explicit (independent of the shipped fit).
+    ev = Evidence(weights=(-1.4, -0.3, -0.5, -1.0), bias=3.4, base_rate=0.6)
     flips = {}
     for h in (0.0, 3.0):
-        f = GazeFilter(replace(DEFAULT_PARAMS, hysteresis_nats=h, recalibrate_s=0.0))
-        dec = [f.step(s) for s in _steps(geom, [_centre(A)] * 100 + wobble)]
+        f = GazeFilter(replace(DEFAULT_PARAMS, hysteresis_nats=h, recalibrate_s=0.0, tolerance_deg=2.0,
+                               evidence_rate=20.0, switch_rate=3.0), ev)
+        dec = [f.step(s) for s in _steps(geom, [_centre(left)] * 100 + wobble)]
         flips[h] = sum(1 for a, b in itertools.pairwise(dec[100:]) if a != b)
-        look = [f.step(s) for s in _steps(geom, [_centre(B)] * 100, t0=2.0)]
+        look = [f.step(s) for s in _steps(geom, [_centre(right)] * 100, t0=2.0)]
         assert look[-1] == 2
     assert flips[0.0] >= 4
     assert flips[3.0] < flips[0.0]
@@ -151,6 +156,37 @@ def test_recalibration_learns_a_constant_offset():
     assert f0.offset_px == (0.0, 0.0)
 
 
+def test_confident_time_narrows_the_tolerance_so_a_close_look_away_counts():
+    # Two seconds inside A teach the filter to trust its calibration; a gaze then 15 px
+    # (≈ 1°) beyond A's edge lies inside the initial 2° tolerance but outside the narrowed one.
+    geom = box_geometry([A], [1], CAM)
+    params = replace(DEFAULT_PARAMS, recalibrate_s=0.5, tolerance_deg=2.0, calibrated_tolerance_deg=0.0,
+                     calibration_trust_s=1.0, evidence_rate=40.0, switch_rate=3.0)
+    ev = Evidence(weights=(-0.2, -0.2, -2.0, -1.0), bias=2.0, base_rate=0.5)
+    beside = (A.x1 + 15.0, A.center[1])
+    trusting = GazeFilter(params, ev)
+    assert trusting.tolerance == 2.0
+    for s in _steps(geom, [A.center] * 400):
+        trusting.step(s)
+    assert trusting.trust > 0.8
+    assert trusting.tolerance < 0.4
+    # The cues of a gaze (and smoothed gaze) resting beside A, under the tolerance in force.
+    i = CUE_NAMES.index("angle_excess")
+    excess = trusting.cues(*beside, *beside, geom, (0.3,))[0][i]
+    # The same gaze for a filter without confident time: within the tolerance, no excess.
+    fresh = GazeFilter(params, ev)
+    assert fresh.trust == 0.0
+    assert fresh.cues(*beside, *beside, geom, (0.3,))[0][i] == 0.0
+    kx = geom.scale[0][0]
+    assert excess == pytest.approx(15.0 * kx - trusting.tolerance)  # the angle beyond the edge, less the tolerance
+    assert excess > 0.5
+    # A recalibration switched off never narrows it.
+    off = GazeFilter(replace(params, recalibrate_s=0.0), ev)
+    for s in _steps(geom, [A.center] * 400):
+        off.step(s)
+    assert off.trust == 0.0 and off.tolerance == 2.0
+
+
 def test_box_geometry_degrees_per_pixel_match_the_camera():
     g = box_geometry([A], [1], CAM)
     kx, ky = g.scale[0]
@@ -167,6 +203,10 @@ def test_params_are_validated():
         DecisionParams(recal_confidence=1.5)
     with pytest.raises(ValueError):
         DecisionParams(hysteresis_nats=-1.0)
+    with pytest.raises(ValueError):
+        DecisionParams(calibrated_tolerance_deg=-0.5)
+    with pytest.raises(ValueError):
+        DecisionParams(calibration_trust_s=0.0)
     with pytest.raises(ValueError):
         Evidence(weights=(1.0,), bias=0.0, base_rate=0.5)
 
@@ -196,6 +236,20 @@ def test_fit_evidence_recovers_a_logistic_model_and_is_calibrated():
     row = X[:1]
     odds = p[0] / (1 - p[0])
     assert float(ev.log_lr(row)[0]) == pytest.approx(math.log(odds) - math.log(ev.base_rate / (1 - ev.base_rate)))
+
+
+def test_fit_evidence_never_lets_a_distance_count_for_the_object():
+    # Data in which a larger second cue goes with looking (an unconstrained fit gives it a
+    # positive weight): the fit bounds it at 0 and still learns the first cue.
+    rng = np.random.default_rng(5)
+    n = 20000
+    X = np.column_stack([rng.uniform(0, 8, n), rng.uniform(0, 8, n), np.zeros(n), np.zeros(n)])
+    z = -0.9 * X[:, 0] + 0.6 * X[:, 1] + 1.0
+    y = rng.random(n) < 1 / (1 + np.exp(-z))
+    ev = fit_evidence(X, y)
+    assert all(w <= 0.0 for w in ev.weights)
+    assert ev.weights[1] == pytest.approx(0.0, abs=1e-9)
+    assert ev.weights[0] < -0.5
 
 
 def test_fit_evidence_needs_both_classes():

@@ -36,6 +36,11 @@ Evidence (calibrated on labelled data)
       distances, box diagonals, capped at ``emd_cap``): saliency-shaped evidence that does not
       need the gaze to be inside the box.
 
+    The fit bounds every weight at ≤ 0 (a distance is never evidence *for* an object) and, on
+    the data it has seen, drives two of them to 0: the shipped evidence uses ``angle_now`` and
+    ``angle_excess`` only — the EMD and the smoothed angle are still computed (and recorded for
+    refitting) but weigh nothing.
+
     (A cue of the box's angular area was tried — of two boxes containing the gaze the smaller
     is the likelier — and dropped: with one object per scene in most of the data its weight
     only learnt each data set's object size, and it broke the transfer between clips.)
@@ -55,6 +60,14 @@ Implicit recalibration (optional, ``recalibrate_s > 0``)
     constant ``recalibrate_s``, magnitude at most ``recal_max_deg``), which is subtracted from
     every later sample. On by default (0.5 s): see docs/evaluation.md, "Decision model", for what
     it measured.
+
+    The offset it has learnt also narrows the tolerance: ``trust`` grows from 0 towards 1 with
+    the time the posterior has been confident (time constant ``calibration_trust_s``), and the
+    ``angle_excess`` cue uses ``tolerance_deg · (1 − trust) + calibrated_tolerance_deg · trust``.
+    Before any confident look the filter must allow for an unknown calibration error; once the
+    offset is estimated from a few seconds on one object, a gaze just beyond a box edge is
+    evidence of looking beside the object (the close look-aways the paper names as its failure
+    case), not of calibration error.
 
 The decision is the state of highest posterior, held against a challenger until the challenger
 leads by ``hysteresis_nats`` (:class:`DecisionParams`); ``Decision.distances[j] = 1 − p(j)``. The
@@ -113,7 +126,7 @@ class DecisionParams:
         (grid {1, 3}; 0.3 was never chosen in earlier fits).
     evidence_rate:
         1/s. Independent observations one second of gaze is worth (tempers the per-sample
-        evidence, whose samples are correlated). Fitted with ``switch_rate`` on {20, 40, 80}: 20/s.
+        evidence, whose samples are correlated). Fitted with ``switch_rate`` on {20, 40, 80}: 40/s.
     llr_cap:
         nats. Per-sample log likelihood ratios are clipped to ±this, so that no single
         (outlier) sample decides. 8 nats ≈ a 3000:1 ratio: far gaze is strong, not infinite,
@@ -124,8 +137,9 @@ class DecisionParams:
         80 ms), short enough to follow a saccade to the next object within ~0.2 s.
     tolerance_deg:
         degrees. The calibration error the ``angle_excess`` cue tolerates (head-mounted
-        trackers: 1.5–2.5° common in the field, the evaluation injects up to 5°). Fitted on the
-        grid {2, 3, 4}: 2°.
+        trackers: 1.5–2.5° common in the field, the evaluation injects up to 5°) before any
+        confident look; it narrows to ``calibrated_tolerance_deg`` as the recalibration is
+        trusted. Fitted on the grid {2, 3, 4}: 4°.
     emd_cap:
         box diagonals. GazeEMD distances above it (and inf: empty window) count as this value;
         beyond ~2 diagonals the EMD only says "far", which the angles already say.
@@ -156,14 +170,23 @@ class DecisionParams:
         every sample, at the price of a little latency (a few samples: the tempered evidence
         moves the log ratio by up to ``evidence_rate · dt · llr_cap`` per sample). 0 = the
         plain maximum a posteriori state. Fitted on {0, 1} with the temporal parameters: 0 (only
-        the fit on the PI clip chose 1, and it cost κ on the Neon clip).
+        the fit on the PI clip chose 1, and it cost κ on the Neon clip); since then out of the
+        fit's grid, kept for users who prefer fewer flips to latency.
+    calibrated_tolerance_deg:
+        degrees. The tolerance once the recalibration is trusted (``trust`` = 1; see the module
+        docstring): the calibration error left after the offset has been learnt. Fitted on
+        {0, 1}: 0 (the box itself, as the corrected gaze should then be on it). Only used when
+        ``recalibrate_s > 0``; values above ``tolerance_deg`` count as ``tolerance_deg``.
+    calibration_trust_s:
+        s. Confident time after which the learnt offset is trusted to 1 − 1/e: a few fixations
+        on one object. Fitted on {1, 3}: 3 s.
     """
 
     switch_rate: float = 3.0
-    evidence_rate: float = 20.0
+    evidence_rate: float = 40.0
     llr_cap: float = 8.0
     smooth_s: float = 0.08
-    tolerance_deg: float = 2.0
+    tolerance_deg: float = 4.0
     emd_cap: float = 2.0
     angle_cap: float = 8.0
     min_confidence: float = 0.6
@@ -173,13 +196,17 @@ class DecisionParams:
     recal_margin: float = 0.5
     recal_max_deg: float = 6.0
     hysteresis_nats: float = 0.0
+    calibrated_tolerance_deg: float = 0.0
+    calibration_trust_s: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("switch_rate", "evidence_rate", "llr_cap", "smooth_s", "emd_cap", "angle_cap", "max_dt"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        for name in ("tolerance_deg", "recalibrate_s", "recal_max_deg", "hysteresis_nats"):
+        if not (math.isfinite(self.calibration_trust_s) and self.calibration_trust_s > 0):
+            raise ValueError(f"calibration_trust_s must be a positive number, got {self.calibration_trust_s!r}")
+        for name in ("tolerance_deg", "recalibrate_s", "recal_max_deg", "hysteresis_nats", "calibrated_tolerance_deg"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be ≥ 0, got {v!r}")
@@ -232,12 +259,16 @@ class Evidence:
 # by evaluation_real.name_box) + the simulator's tuning participants (base seed 101). Held-out
 # figures (fit on one clip, scored on the other and on the evaluation seeds) are in
 # docs/evaluation.md. Units: weights per degree (angle cues) and per box diagonal (EMD); bias in nats.
+# The fit bounds every weight at ≤ 0 (fit_evidence) and set two of them to exactly 0: the smoothed
+# angle adds nothing beyond its excess over the (narrowing) tolerance, and the EMD nothing
+# beyond the angles (docs/evaluation.md, "What the cues contribute").
 DEFAULT_EVIDENCE = Evidence(
-    weights=(-1.3919047341228477, -0.26313437605174805, 0.857661604078282, -2.0820523410629668),
-    bias=3.3637604001423784,
+    weights=(-1.7558150922393119, 0.0, -0.8546107167350672, 0.0),
+    bias=3.0857900157951255,
     base_rate=0.599566937443475,
     source="benches/fit_decision.py: Neon clip (hand + detector boxes) + PI clip (hand boxes), 17 offset "
-           "conditions each, + simulator tuning seeds 101 (tracks named by evaluation_real.name_box)",
+           "conditions each, + simulator tuning seeds 101 (tracks named by evaluation_real.name_box); "
+           "monotone (weights <= 0), two-pass cues with the narrowing tolerance",
 )
 DEFAULT_PARAMS = DecisionParams()
 
@@ -339,6 +370,7 @@ class GazeFilter:
         self.posterior: dict[int | None, float] = {None: 1.0}
         self.offset_px = (0.0, 0.0)  # current recalibration offset (pixels, subtracted from gaze)
         self.offset_deg = (0.0, 0.0)
+        self.trust = 0.0  # how far the learnt offset is trusted (0..1): narrows the tolerance
         self._t: float | None = None
         self._smooth: tuple[float, float] | None = None
         self._geom: Geometry | None = None
@@ -373,11 +405,19 @@ class GazeFilter:
                 keep.setdefault(k, 0.0)
             self.posterior = keep
 
+    @property
+    def tolerance(self) -> float:
+        """Degrees: the calibration tolerance in force, ``tolerance_deg`` narrowed towards
+        ``calibrated_tolerance_deg`` as the learnt offset is trusted."""
+        p = self.params
+        lo = p.calibrated_tolerance_deg if p.calibrated_tolerance_deg < p.tolerance_deg else p.tolerance_deg
+        return p.tolerance_deg + (lo - p.tolerance_deg) * self.trust
+
     def cues(self, gx: float, gy: float, sx: float, sy: float, geom: Geometry, emd: Sequence[float]) -> list[tuple[float, ...]]:
         """The cue rows (:data:`CUE_NAMES`) of every object for the gaze (gx, gy) and the
         smoothed gaze (sx, sy), both in pixels with the recalibration already applied."""
         p = self.params
-        cap, ecap, tol = p.angle_cap, p.emd_cap, p.tolerance_deg
+        cap, ecap, tol = p.angle_cap, p.emd_cap, self.tolerance
         hypot = math.hypot
         rows: list[tuple[float, ...]] = []
         # ``cap if cap < a else a`` is min(a, cap) exactly (NaN included), without the call.
@@ -478,6 +518,7 @@ class GazeFilter:
         assert geom is not None
         if best is None or self.posterior[best] < p.recal_confidence:
             return
+        self.trust += (1.0 - self.trust) * -math.expm1(-dt / p.calibration_trust_s)
         j = geom.ids.index(best)
         x0, y0, x1, y1 = geom.boxes[j]
         kx, ky = geom.scale[j]
@@ -505,12 +546,21 @@ def replay(trace: Iterable[TraceStep], params: DecisionParams = DEFAULT_PARAMS,
 def fit_evidence(cues: np.ndarray, positive: np.ndarray, source: str = "", C: float = 1.0,
                  sample_weight: np.ndarray | None = None, use: Sequence[str] | None = None) -> Evidence:
     """Fit :class:`Evidence` to cue rows (N, len(CUE_NAMES)) and whether each (object, sample)
-    pair was the labelled target (scikit-learn's LogisticRegression, L2 with strength ``1/C``
-    on standardised cues; the weights are mapped back to the cues' own units). ``sample_weight``
-    balances data sets of different sizes; the base rate is the weighted one. ``use`` names the
-    cues to fit (the others get weight 0: ablations); default all."""
+    pair was the labelled target: a logistic regression, L2 with strength ``1/C`` on
+    standardised cues (scikit-learn's ``LogisticRegression`` objective), every cue weight
+    constrained to ≤ 0 (scipy's L-BFGS-B with bounds); the weights are mapped back to the cues'
+    own units. ``sample_weight`` balances data sets of different sizes; the base rate is the
+    weighted one. ``use`` names the cues to fit (the others get weight 0: ablations); default all.
+
+    Why the sign constraint: every cue is a distance (degrees from the box, degrees beyond the
+    tolerance, EMD), and a farther gaze is never evidence *for* looking at an object. Without the
+    bound, the collinear ``angle_smooth`` / ``angle_excess`` pair took opposite signs on one
+    clip's data (a positive slope inside the tolerance, cancelled beyond it), which learnt the
+    clip's single object rather than the gaze, and broke the transfer to a scene of five people.
+    """
     with needs("fitting the decision model's evidence"):
-        from sklearn.linear_model import LogisticRegression
+        from scipy.optimize import minimize
+        from scipy.special import expit, log_expit
 
     X = np.asarray(cues, dtype=np.float64)
     y = np.asarray(positive, dtype=bool)
@@ -524,12 +574,25 @@ def fit_evidence(cues: np.ndarray, positive: np.ndarray, source: str = "", C: fl
     Xc = X[:, cols]
     mu, sd = Xc.mean(axis=0), Xc.std(axis=0)
     sd = np.where(sd > 0, sd, 1.0)
+    Z = (Xc - mu) / sd
     sw = np.ones(len(y)) if sample_weight is None else np.asarray(sample_weight, dtype=np.float64)
-    lr = LogisticRegression(C=C, max_iter=1000).fit((Xc - mu) / sd, y, sample_weight=sw)
-    w = np.zeros(len(CUE_NAMES))
-    w[cols] = lr.coef_[0] / sd
-    b = float(lr.intercept_[0] - np.sum(lr.coef_[0] * mu / sd))
-    return Evidence(tuple(float(v) for v in w), b, float(np.sum(sw * y) / np.sum(sw)), source)
+    sign = np.where(y, 1.0, -1.0)
+
+    def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        w, b = theta[:-1], theta[-1]
+        m = sign * (Z @ w + b)
+        f = 0.5 * float(w @ w) - C * float(np.sum(sw * log_expit(m)))
+        g_m = -C * sw * sign * expit(-m)
+        return f, np.concatenate([w + Z.T @ g_m, [np.sum(g_m)]])
+
+    bounds = [(None, 0.0)] * len(cols) + [(None, None)]
+    res = minimize(loss, np.zeros(len(cols) + 1), jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": 2000})
+    coef, icpt = res.x[:-1], float(res.x[-1])
+    w_out = np.zeros(len(CUE_NAMES))
+    w_out[cols] = coef / sd
+    b_out = float(icpt - np.sum(coef * mu / sd))
+    return Evidence(tuple(float(v) for v in w_out), b_out, float(np.sum(sw * y) / np.sum(sw)), source)
 
 
 class DecisionModel:
