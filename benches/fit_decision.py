@@ -257,16 +257,31 @@ def cue_table(runs: list[Run], params: DecisionParams,
     return np.array(X), np.array(y), w * len(g) / w.sum()
 
 
-def fit_two_pass(runs: list[Run], params: DecisionParams, source: str, use: list[str] | None = None) -> Evidence:
-    """The evidence for ``params``: fitted on the cues of a filter without recalibration, then
-    refitted on the cues the filter with ``params`` sees when it runs on that first evidence
-    (recalibrated gaze, narrowing tolerance). Deterministic in the data."""
+def first_pass(runs: list[Run], params: DecisionParams, source: str, use: list[str] | None = None) -> Evidence:
+    """The evidence fitted on the cues of a filter without recalibration (they depend on the
+    tolerance, not on the recalibration's parameters nor on any evidence)."""
     X, y, w = cue_table(runs, params)
-    first = fit_evidence(X, y, source=source, sample_weight=w, use=use)
+    return fit_evidence(X, y, source=source, sample_weight=w, use=use)
+
+
+def fit_two_pass(runs: list[Run], params: DecisionParams, source: str, use: list[str] | None = None,
+                 first: Evidence | None = None) -> Evidence:
+    """The evidence for ``params``: the :func:`first_pass` (or ``first``, computed for the same
+    tolerance), then refitted on the cues the filter with ``params`` sees when it runs on that
+    first evidence (recalibrated gaze, narrowing tolerance). Deterministic in the data."""
+    if first is None:
+        first = first_pass(runs, params, source, use)
     if params.recalibrate_s <= 0.0:
         return first
     X, y, w = cue_table(runs, params, first)
     return fit_evidence(X, y, source=source, sample_weight=w, use=use)
+
+
+# The rates the second pass runs the filter at (its posterior gates the recalibration, so the
+# cues depend on them). Fixed here rather than taken from DEFAULT_PARAMS: the fit writes those
+# defaults, and a fit that read them would change its own result after every refit. These are
+# the rates of the defaults the shipped fit of 2026-12-15 (night) started from.
+SECOND_PASS_RATES = {"switch_rate": 3.0, "evidence_rate": 20.0}
 
 
 def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = True,
@@ -281,13 +296,18 @@ def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = 
     runs = [r for r in runs if r.kind == "sim" or score(r, oracle_pred(r))["kappa"] >= 0.3]
     real = [r for r in runs if r.kind == "real"]
     sim = [r for r in runs if r.kind == "sim"]
-    for tol, rc, ct, cs in itertools.product(grid["tolerance_deg"], grid.get("recalibrate_s", [0.0]),
-                                             grid.get("calibrated_tolerance_deg", [DEFAULT_PARAMS.calibrated_tolerance_deg]),
-                                             grid.get("calibration_trust_s", [DEFAULT_PARAMS.calibration_trust_s])):
-        if rc <= 0.0 and (ct, cs) != (grid.get("calibrated_tolerance_deg", [ct])[0], grid.get("calibration_trust_s", [cs])[0]):
-            continue  # without recalibration the trust never grows: one candidate is enough
-        base = replace(DEFAULT_PARAMS, tolerance_deg=tol, recalibrate_s=rc, calibrated_tolerance_deg=ct, calibration_trust_s=cs)
-        ev = fit_two_pass(runs, base, source, use)
+    narrowing = list(itertools.product(grid.get("calibrated_tolerance_deg", [DEFAULT_PARAMS.calibrated_tolerance_deg]),
+                                       grid.get("calibration_trust_s", [DEFAULT_PARAMS.calibration_trust_s])))
+    candidates = [(tol, rc, ct, cs) for tol, rc in itertools.product(grid["tolerance_deg"], grid.get("recalibrate_s", [0.0]))
+                  # without recalibration the trust never grows: one narrowing candidate is enough
+                  for ct, cs in (narrowing if rc > 0.0 else narrowing[:1])]
+    firsts: dict[float, Evidence] = {}
+    for tol, rc, ct, cs in candidates:
+        base = replace(DEFAULT_PARAMS, tolerance_deg=tol, recalibrate_s=rc, calibrated_tolerance_deg=ct, calibration_trust_s=cs,
+                       **SECOND_PASS_RATES)
+        if tol not in firsts:
+            firsts[tol] = first_pass(runs, base, source, use)
+        ev = fit_two_pass(runs, base, source, use, first=firsts[tol])
         for sr, er, hy in itertools.product(grid["switch_rate"], grid["evidence_rate"], grid.get("hysteresis_nats", [0.0])):
             params = replace(base, switch_rate=sr, evidence_rate=er, hysteresis_nats=hy)
             rk = [score(r, model_pred(r, params, ev)) for r in real]
@@ -517,20 +537,17 @@ def main() -> int:
         results[fold] = {"params": params_dict,
                          "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,
                          "test": report(test, params, ev, f"fold {fold}: held-out")}
-    if "all" not in wanted:
-        args.out.write_text(json.dumps(results, indent=1, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
-        print(f"\nwrote {args.out} in {time.time() - t0:.0f} s")
-        return 0
-    print("\nshipped defaults: fit on both clips + sim101", flush=True)
-    params, ev, info = fit(shipped_train, grid, source="both clips + sim101", log=False, use=use)
-    print("  chosen", info, "\n  evidence", ev)
-    results["all"] = {"params": {f: getattr(params, f) for f in params.__dataclass_fields__},
-                      "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,
-                      "eval_sim0": report(runs["sim0"], params, ev, "shipped: simulator evaluation seeds")["summary"],
-                      "in_sample_real": report(neon + pi, params, ev, "shipped: real clips (IN-SAMPLE)")["summary"]}
-    results["all"]["interaction"] = interaction(params, ev, participants=2 if args.quick else 9)
-    results["all"]["evidence_repr"] = repr(ev)
-    results["all"]["params_repr"] = repr(params)
+    if "all" in wanted:
+        print("\nshipped defaults: fit on both clips + sim101", flush=True)
+        params, ev, info = fit(shipped_train, grid, source="both clips + sim101", log=False, use=use)
+        print("  chosen", info, "\n  evidence", ev)
+        results["all"] = {"params": {f: getattr(params, f) for f in params.__dataclass_fields__},
+                          "evidence": {"weights": ev.weights, "bias": ev.bias, "base_rate": ev.base_rate}, "fit": info,
+                          "eval_sim0": report(runs["sim0"], params, ev, "shipped: simulator evaluation seeds")["summary"],
+                          "in_sample_real": report(neon + pi, params, ev, "shipped: real clips (IN-SAMPLE)")["summary"]}
+        results["all"]["interaction"] = interaction(params, ev, participants=2 if args.quick else 9)
+        results["all"]["evidence_repr"] = repr(ev)
+        results["all"]["params_repr"] = repr(params)
     args.out.write_text(json.dumps(results, indent=1, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
     print(f"\nwrote {args.out} in {time.time() - t0:.0f} s")
     return 0

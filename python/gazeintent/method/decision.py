@@ -200,12 +200,11 @@ class DecisionParams:
     calibration_trust_s: float = 3.0
 
     def __post_init__(self) -> None:
-        for name in ("switch_rate", "evidence_rate", "llr_cap", "smooth_s", "emd_cap", "angle_cap", "max_dt"):
+        for name in ("switch_rate", "evidence_rate", "llr_cap", "smooth_s", "emd_cap", "angle_cap", "max_dt",
+                     "calibration_trust_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}")
-        if not (math.isfinite(self.calibration_trust_s) and self.calibration_trust_s > 0):
-            raise ValueError(f"calibration_trust_s must be a positive number, got {self.calibration_trust_s!r}")
         for name in ("tolerance_deg", "recalibrate_s", "recal_max_deg", "hysteresis_nats", "calibrated_tolerance_deg"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
