@@ -19,6 +19,9 @@ against GazeEMD alone, in the same run, on the same scene with the Pupil Core 72
 (lens distortion included): boxes changed with the saliency done in ``update`` (as above), boxes
 changed with the saliency already done by ``prepare`` (what the live loop's worker does, so the
 gaze thread only sees the rest), and gaze only. Its extra cost is the difference of the medians.
+Twice: with the shipped evidence, which weighs the EMD 0 (the model then skips GazeEMD's saliency
+and EMD and feeds its window only), and with the same evidence weighing the EMD (−0.5 per box
+diagonal: what a refit that used the cue would cost).
 
 Usage::
 
@@ -177,8 +180,10 @@ def run_ab(quick: bool = False) -> list[dict]:
 def run_model(quick: bool = False) -> list[dict]:
     """The decision model vs GazeEMD alone (see module docstring); µs medians and the model's
     extra cost. Targets: ≤ 50 µs per gaze sample, ≤ 2 ms per frame with 5 changed boxes."""
+    from dataclasses import replace
+
     from gazeintent.method.camera import PUPIL_CORE_WORLD_1280x720
-    from gazeintent.method.decision import DecisionModel
+    from gazeintent.method.decision import DEFAULT_EVIDENCE, DecisionModel
     from gazeintent.method.types import Frame
 
     img = table_scene().image
@@ -188,7 +193,11 @@ def run_model(quick: bool = False) -> list[dict]:
     pts = rng.uniform([60, 260], [1220, 460], size=(n_changed + n_gaze + 100, 2))
     boxes = [_boxes(s % 3) for s in range(3)]
     res: dict[str, dict[str, float]] = {}
-    for name, make in (("gazeemd", lambda: GazeEMD()), ("model", lambda: DecisionModel(PUPIL_CORE_WORLD_1280x720))):
+    cam = PUPIL_CORE_WORLD_1280x720
+    weighed = replace(DEFAULT_EVIDENCE, weights=DEFAULT_EVIDENCE.weights[:-1] + (-0.5,))
+    makers = (("gazeemd", lambda: GazeEMD()), ("model", lambda: DecisionModel(cam)),
+              ("model_emd", lambda: DecisionModel(cam, evidence=weighed)))
+    for name, make in makers:
         clf = make()
         t = [0.0]
 
@@ -226,10 +235,11 @@ def run_model(quick: bool = False) -> list[dict]:
                               ("5 boxes changed, saliency prepared", "boxes_changed_prepared_us", 2000.0),
                               ("gaze only (median)", "gaze_only_us", 50.0),
                               ("gaze only (pairs of calls, per call)", "gaze_only_mean_us", 50.0)):
-        g, m = res["gazeemd"][key], res["model"][key]
-        out.append({"case": case, "gazeemd_us": g, "model_us": m, "model_extra_us": m - g, "ratio": m / g, "target_us": target})
-        print(f"model vs GazeEMD, {case:<36} GazeEMD {g:8.1f} µs   model {m:8.1f} µs   extra {m - g:7.1f} µs   "
-              f"×{m / g:.2f}   (target ≤ {target:.0f} µs)")
+        g, m, me = res["gazeemd"][key], res["model"][key], res["model_emd"][key]
+        out.append({"case": case, "gazeemd_us": g, "model_us": m, "model_extra_us": m - g, "ratio": m / g,
+                    "model_emd_weighed_us": me, "ratio_emd_weighed": me / g, "target_us": target})
+        print(f"model vs GazeEMD, {case:<36} GazeEMD {g:8.1f} µs   model {m:8.1f} µs (×{m / g:.2f})   "
+              f"model weighing the EMD {me:8.1f} µs (×{me / g:.2f})   (target ≤ {target:.0f} µs)")
     return out
 
 

@@ -15,6 +15,7 @@ import pytest
 from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.decision import (
     CUE_NAMES,
+    DEFAULT_EVIDENCE,
     DEFAULT_PARAMS,
     DecisionModel,
     DecisionParams,
@@ -263,15 +264,20 @@ def _frame(t: float = 0.0) -> Frame:
     return Frame(t, 0, rng.integers(0, 255, (720, 1280, 3), dtype=np.uint8))
 
 
-def test_protocol_pipeline_labels_distances_and_prepare():
-    model = DecisionModel(CAM)
+@pytest.mark.parametrize("emd_weight", [0.0, -0.5])
+def test_protocol_pipeline_labels_distances_and_prepare(emd_weight):
+    ev = replace(DEFAULT_EVIDENCE, weights=DEFAULT_EVIDENCE.weights[:-1] + (emd_weight,))
+    model = DecisionModel(CAM, evidence=ev)
     assert isinstance(model, Classifier) and model.method == "model"
+    assert model.uses_emd == (emd_weight != 0.0)
     calls = []
     inner = model.emd.prepare
     model.emd.prepare = lambda frame, objects: (calls.append(len(objects)), inner(frame, objects))  # type: ignore[method-assign]
     pipe = Pipeline(model, track=False)
-    tf = pipe.track(_frame(), [A, B])  # the worker's step forwards prepare to GazeEMD
-    assert calls == [2]
+    tf = pipe.track(_frame(), [A, B])
+    # The worker's step forwards prepare to GazeEMD only when the evidence weighs the EMD: the
+    # saliency is the per-frame cost, and an EMD weighing 0 would be computed for nothing.
+    assert calls == ([2] if emd_weight else [])
     pipe.feed(tf)
     decisions = [pipe.feed(GazeSample(0.005 * (i + 1), *_centre(B))).decision for i in range(100)]
     d = decisions[-1]
@@ -284,6 +290,28 @@ def test_protocol_pipeline_labels_distances_and_prepare():
     # detections=None keeps the objects; NaN and low-confidence samples are no evidence.
     d2 = model.update(None, None, [GazeSample(0.505, math.nan, math.nan), GazeSample(0.51, 300.0, 360.0, 0.1)])
     assert d2.target == 2 and set(d2.distances) == {1, 2}
+
+
+def test_skipping_an_unweighted_emd_changes_no_decision():
+    """With the EMD weighing 0 the model skips it unless it records; recording (which computes
+    it) must give the same posteriors, and the window's drop counts must still be kept."""
+    rng = np.random.default_rng(3)
+    gaze = [GazeSample(0.005 * (i + 1), *(np.array(_centre(A if i < 150 else B)) + rng.normal(0, 30, 2)),
+                       confidence=0.2 if i % 17 == 0 else 1.0) for i in range(300)]
+    gaze[40] = GazeSample(0.205, math.nan, math.nan)
+    out = []
+    for record in (None, []):
+        model = DecisionModel(CAM)
+        model.record = record
+        assert model.uses_emd == (record is not None)
+        ds = [model.update(_frame() if i == 0 else None, [A, B] if i == 0 else None, gaze[i:i + 3])
+              for i in range(0, len(gaze), 3)]
+        out.append(([d.target for d in ds], [d.distances for d in ds], model.dropped))
+    assert out[0][0] == out[1][0] and out[0][2] == out[1][2]
+    assert out[0][2]["nan"] == 1 and out[0][2]["low_confidence"] > 0
+    for a, b in zip(out[0][1], out[1][1]):
+        assert a == pytest.approx(b, abs=1e-12)
+    assert record and math.isfinite(record[-1].emd[0])  # the recorded run did compute the EMD
 
 
 def test_blink_samples_are_not_evidence():

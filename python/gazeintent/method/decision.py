@@ -88,6 +88,7 @@ import numpy as np
 
 from gazeintent._extras import needs
 from gazeintent.method.camera import CameraIntrinsics
+from gazeintent.method.hypothesis import validate_frame
 from gazeintent.method.types import (
     Decision,
     Detection,
@@ -113,6 +114,7 @@ __all__ = [
 ]
 
 CUE_NAMES: tuple[str, ...] = ("angle_now", "angle_smooth", "angle_excess", "emd")
+_EMD = CUE_NAMES.index("emd")
 
 
 @dataclass(frozen=True, slots=True)
@@ -643,6 +645,8 @@ class DecisionModel:
         self.emd_interval_s = float(emd_interval_s)
         self._emd_last: tuple[float, ...] | None = None
         self._emd_geom: Geometry | None = None  # the objects _emd_last is for
+        self._inf_emd: tuple[float, ...] = ()
+        self._inf_geom: Geometry | None = None
         if camera is not None:
             _scale_grid(camera)  # built once per camera (~0.1 s), here rather than on the gaze path
         self._emd_t = -math.inf
@@ -651,6 +655,14 @@ class DecisionModel:
     def params(self) -> DecisionParams:
         """The filter's parameters."""
         return self.filter.params
+
+    @property
+    def uses_emd(self) -> bool:
+        """Whether the EMD cue (and GazeEMD's saliency behind it) is computed: when the evidence
+        weighs it, or when steps are recorded (``record``: a refit may weigh it). The shipped
+        evidence weighs it 0, so the model then skips the saliency — most of the per-frame cost
+        — and feeds GazeEMD's window only (its validation and ``dropped`` counts)."""
+        return self.filter.evidence.weights[_EMD] != 0.0 or self.record is not None
 
     @property
     def dropped(self) -> dict[str, int]:
@@ -676,7 +688,10 @@ class DecisionModel:
         """The per-frame saliency work of the inner GazeEMD (the pipeline's worker calls it); the
         first call also builds the camera's degrees-per-pixel grid off the gaze path."""
         _scale_grid(self._camera_for(frame))
-        self.emd.prepare(frame, detections)
+        if self.uses_emd:
+            self.emd.prepare(frame, detections)
+        else:
+            validate_frame(frame.image if isinstance(frame, Frame) else frame)
 
     def update(self, frame: Frame | np.ndarray | None, detections: Sequence[Detection] | None,
                gaze: Iterable[GazeSample], *, eye_events: Iterable[EyeEvent] | None = None) -> Decision:
@@ -707,12 +722,26 @@ class DecisionModel:
         first = True
         geom = self._geom
         target: int | None = None
+        use_emd = self.uses_emd
+        if not use_emd:
+            if frame is not None:
+                validate_frame(frame.image if isinstance(frame, Frame) else frame)
+            if events:
+                self.emd.window.add_eye_events(events)
+            events = None
         if not samples:
-            d = self.emd.update(frame, detections, [], eye_events=events)
-            return self._decision(d.timestamp)
+            if use_emd:
+                return self._decision(self.emd.update(frame, detections, [], eye_events=events).timestamp)
+            w = self.emd.window.last_timestamp
+            return self._decision(w if math.isfinite(w) else (self._last_t if math.isfinite(self._last_t) else 0.0))
         for g in samples:
             changed = first and (frame is not None or detections is not None)
-            if (changed or self._emd_last is None or self._emd_geom is not geom
+            if not use_emd:
+                # The cue weighs nothing: the window still sees the sample (validation, dropped
+                # counts, and a correct window should the evidence or ``record`` change).
+                self.emd.window.push([g])
+                emd = self._no_emd(geom)
+            elif (changed or self._emd_last is None or self._emd_geom is not geom
                     or not (0.0 <= g.timestamp - self._emd_t < self.emd_interval_s)):
                 d = self.emd.update(frame if first else None, detections if first else None, [g],
                                     eye_events=events if first else None)
@@ -738,6 +767,13 @@ class DecisionModel:
                 self.record.append(step)
             target = self.filter.step(step)
         return self._decision(self._last_t, target)
+
+    def _no_emd(self, geom: Geometry) -> tuple[float, ...]:
+        # inf is what GazeEMD reports for "no distance"; the cue caps it, and its weight is 0.
+        if self._inf_geom is not geom:
+            self._inf_emd, self._inf_geom = (math.inf,) * len(geom.ids), geom
+        self._emd_last = None  # should ``uses_emd`` turn true, the next sample computes the EMD
+        return self._inf_emd
 
     def _decision(self, t: float, target: int | None = None) -> Decision:
         post = self.filter.posterior
