@@ -1587,7 +1587,16 @@ impl Exact1d {
                 j += 1;
             }
         }
-        Ok(area / sa.min(sb))
+        let d = area / sa.min(sb);
+        // Finite positions can still be too far apart for float64 (a gap near 1e308 overflows
+        // to inf, and 0 · inf is NaN): refuse, as `emd` does, rather than return inf or NaN.
+        if !d.is_finite() {
+            return Err(CoreError::invalid(
+                "pos_a",
+                format!("the positions are too far apart for float64: the distance came out {d}; rescale them"),
+            ));
+        }
+        Ok(d)
     }
 }
 

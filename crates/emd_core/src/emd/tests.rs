@@ -107,6 +107,21 @@ fn errors_name_the_argument() {
 }
 
 #[test]
+fn closed_form_1d_refuses_positions_too_far_apart_for_float64() {
+    // Finite, but the gap between them overflows; and a zero mass difference across an
+    // infinite gap would be 0 · inf = NaN: neither may come back as a distance.
+    let e = emd_1d_exact(&[-1e308, 1e308], &[1.0, 1.0], &[-1e308, 1e308], &[1.0, 1.0]).unwrap_err();
+    assert!(e.to_string().contains("too far apart"), "{e}");
+    let e = emd_1d_exact(&[-1e308], &[1.0], &[1e308], &[1.0]).unwrap_err();
+    assert!(e.to_string().starts_with("pos_a"), "{e}");
+    // Large but representable spans still work.
+    assert_eq!(
+        emd_1d_exact(&[-1e300], &[1.0], &[1e300], &[1.0]).unwrap(),
+        2e300
+    );
+}
+
+#[test]
 fn equal_positions_and_ties() {
     let pa = [1.0, 1.0, 1.0, 2.0];
     let wa = [1.0, 1.0, 1.0, 1.0];
