@@ -58,7 +58,7 @@ def test_every_third_party_import_is_core_or_in_an_extra() -> None:
                and m not in NOT_FROM_PYPI}
     assert not unknown, f"modules in no extra (add them to gazeintent._extras.MODULE_EXTRA and pyproject): {unknown}"
     # and the table names nothing the package no longer imports
-    assert set(MODULE_EXTRA) <= set(imports), set(MODULE_EXTRA) - set(imports)
+    assert {m.split(".")[0] for m in MODULE_EXTRA} <= set(imports), set(MODULE_EXTRA) - set(imports)
 
 
 def test_the_core_dependencies_are_the_core_modules_with_lower_bounds_only() -> None:
@@ -80,7 +80,8 @@ def test_each_modules_extra_lists_it_and_opencv_only_in_the_opencv_extras() -> N
         return out
 
     dist_of = {"cv2": "opencv-python-headless", "zmq": "pyzmq", "yaml": "pyyaml", "sklearn": "scikit-learn",
-               "skimage": "scikit-image", "pupil_labs": "pupil-labs-neon-recording"}
+               "skimage": "scikit-image", "pupil_labs": "pupil-labs-neon-recording",
+               "pupil_labs.neon_recording": "pupil-labs-neon-recording", "pupil_labs.realtime_api": "pupil-labs-realtime-api"}
     for module, (_, extra) in MODULE_EXTRA.items():
         assert dist_of.get(module, module) in flat(extra), (module, extra)
     assert flat("all") >= set().union(*(flat(e) for e in _extras.EXTRAS if e != "all"))
@@ -101,6 +102,15 @@ def test_needs_names_the_extra_and_passes_other_errors_through(monkeypatch: pyte
     with pytest.raises(ModuleNotFoundError) as e2, needs("x"):  # not an optional dependency: unchanged
         import gazeintent_no_such_module  # type: ignore[import-not-found]  # noqa: F401
     assert not isinstance(e2.value, MissingExtraError)
+
+
+def test_a_namespace_packages_submodule_names_its_own_distribution(monkeypatch: pytest.MonkeyPatch) -> None:
+    # pupil_labs is a namespace shared by several distributions: the message names the one missing.
+    monkeypatch.setitem(sys.modules, "pupil_labs.realtime_api", None)
+    with pytest.raises(MissingExtraError) as e, needs("NeonRealtime"):
+        from pupil_labs.realtime_api import simple  # noqa: F401
+    assert e.value.extra == "neon" and e.value.distribution == "pupil-labs-realtime-api", str(e.value)
+    assert str(e.value).startswith("NeonRealtime needs the optional extra: pip install 'gazeintent[neon]'")
 
 
 def test_optional_defers_the_error_to_check(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -49,6 +49,9 @@ MODULE_EXTRA: dict[str, tuple[str, str]] = {
     "matplotlib": ("matplotlib", "eval"),
     "skimage": ("scikit-image", "eval"),
     "pupil_labs": ("pupil-labs-neon-recording / pupil-labs-realtime-api", "neon"),
+    # submodules of a shared namespace package: the one distribution that provides each
+    "pupil_labs.neon_recording": ("pupil-labs-neon-recording", "neon"),
+    "pupil_labs.realtime_api": ("pupil-labs-realtime-api", "neon"),
 }
 
 # the extras themselves, for documentation and the CLI's hints
@@ -83,11 +86,13 @@ def missing_extra(exc: ModuleNotFoundError, feature: str, extra: str | None = No
     ``extra`` names a different extra (one that holds the module and more) in the message."""
     if isinstance(exc, MissingExtraError):
         return exc
-    top = (exc.name or "").split(".")[0]
-    if top not in MODULE_EXTRA:
+    parts = (exc.name or "").split(".")
+    # the longest known prefix: a namespace package's submodule names its own distribution
+    key = next((k for k in (".".join(parts[:n]) for n in range(len(parts), 0, -1)) if k in MODULE_EXTRA), None)
+    if key is None:
         return None
-    distribution, own = MODULE_EXTRA[top]
-    return MissingExtraError(exc.name or top, extra or own, feature, distribution)
+    distribution, own = MODULE_EXTRA[key]
+    return MissingExtraError(exc.name or key, extra or own, feature, distribution)
 
 
 @contextmanager

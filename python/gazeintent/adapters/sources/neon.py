@@ -45,6 +45,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from gazeintent._extras import install_hint, needs
 from gazeintent.adapters.sources.base import (
     DropCounter,
     EndOfStream,
@@ -73,13 +74,8 @@ log = logging.getLogger(__name__)
 
 NEON_BLINK_EVENT = 4  # event_type of blinks in Neon's event files and the realtime stream
 NEON_SCENE_SIZE = (1600, 1200)  # the Neon scene camera's one image size
-NEON_EXTRA_INSTALL = "pip install 'gazeintent[neon]'"
+NEON_EXTRA_INSTALL = install_hint("neon")
 _SCENE_VIDEO = "Neon Scene Camera v1"  # basename of the scene video parts
-
-
-def _missing_extra(what: str, package: str) -> ImportError:
-    # One line: the CLI prints it after "cannot open the source:".
-    return ImportError(f"{what} needs the optional extra: {NEON_EXTRA_INSTALL} (package {package})")
 
 
 def read_neon_calibration(path: str | Path, size: tuple[int, int] = NEON_SCENE_SIZE) -> CameraIntrinsics:
@@ -155,10 +151,8 @@ class NeonSaccade:
 
 
 def _neon_recording_module() -> Any:
-    try:
+    with needs("NeonRecording"):
         import pupil_labs.neon_recording as nr  # the optional extra, imported lazily
-    except ImportError as e:
-        raise _missing_extra("NeonRecording", "pupil-labs-neon-recording") from e
     return nr
 
 
@@ -422,10 +416,8 @@ class NeonRealtime(GazeSource):
 
     def __init__(self, address: str | None = None, port: int = 8080, discover_timeout: float = 10.0,
                  frames: bool = True, queue_size: int = 512) -> None:
-        try:
+        with needs("NeonRealtime"):
             from pupil_labs.realtime_api import simple  # noqa: PLC0415 (optional extra, imported lazily)
-        except ImportError as e:
-            raise _missing_extra("NeonRealtime", "pupil-labs-realtime-api") from e
         if address is None:
             device = simple.discover_one_device(max_search_duration_seconds=discover_timeout)
             if device is None:
