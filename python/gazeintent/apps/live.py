@@ -700,7 +700,8 @@ def _recording_source(path: Path, args: argparse.Namespace) -> GazeSource:
     from gazeintent.adapters.sources.pupil_recording import PupilRecording
 
     if (path / "gaze_positions.csv").is_file():
-        return PupilRecording(path, frame_size=tuple(args.frame_size or (1280, 720)), speed=args.speed)
+        w, h = args.frame_size or (1280, 720)
+        return PupilRecording(path, frame_size=(int(w), int(h)), speed=args.speed)
     if any(path.glob("gaze ps*.raw")):
         return NeonRecording(path, speed=args.speed)
     if (path / "metadata.yaml").is_file():

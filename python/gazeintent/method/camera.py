@@ -241,7 +241,8 @@ class CameraIntrinsics:
         xu, yu = self.undistort_normalized(np.asarray(x), np.asarray(y))
         rays = np.stack([xu, yu, np.ones_like(xu)], axis=1)
         norms: npt.NDArray[np.float64] = np.linalg.norm(rays, axis=1, keepdims=True)
-        return rays / norms
+        out: np.ndarray = rays / norms
+        return out
 
     def angle_between(
         self,
