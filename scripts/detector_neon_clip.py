@@ -8,7 +8,9 @@ Outputs (both are *our detector's* output, not third-party data):
   phone have no row. The intention-pipeline evaluation on the real clip reads it.
 * ``docs/img/detector_neon_clip.png`` — four frames with all boxes drawn, side by side.
 
-Usage: ``python scripts/detector_neon_clip.py [--input-size 416] [--score 0.25]``
+Usage: ``python scripts/detector_neon_clip.py [--model yolov3-tiny] [--input-size 416] [--score 0.25]``
+(the committed CSV and picture were made with YOLOv3-tiny, the default detector then: ``--model
+yolov3-tiny`` reproduces them; tests/test_detection_neon_clip.py checks it)
 (needs ``gazeintent fetch-model`` and ``../shared/data/neon_scene_phone_clip``).
 """
 
@@ -24,7 +26,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from gazeintent.adapters.detection import load_default_detector
+from gazeintent.adapters.detection import MODELS, load_default_detector
 from gazeintent.apps.detect import draw_detections
 
 REPO = Path(__file__).resolve().parents[1]
@@ -38,6 +40,8 @@ def clip_path() -> Path:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", choices=tuple(MODELS), default="yolov3-tiny",
+                    help="detector model (default yolov3-tiny: the one the committed CSV was made with)")
     ap.add_argument("--input-size", type=int, default=416)
     ap.add_argument("--score", type=float, default=0.25)
     ap.add_argument("--frames", type=int, nargs="+", default=[2, 20, 60, 125], help="frames shown in the picture")
@@ -48,7 +52,7 @@ def main() -> int:
     if not video.is_file():
         print(f"error: {video} not found (../shared/data not present?)", file=sys.stderr)
         return 2
-    det = load_default_detector(input_size=a.input_size, score_threshold=a.score)
+    det = load_default_detector(input_size=a.input_size, score_threshold=a.score, model=a.model)
     cap = cv2.VideoCapture(str(video))
     n_frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
     rows, shown = [], {}
@@ -70,7 +74,7 @@ def main() -> int:
     a.csv.parent.mkdir(parents=True, exist_ok=True)
     with a.csv.open("w", newline="") as f:
         w = csv.writer(f)
-        f.write(f"# gazeintent YOLOv3-tiny COCO @ {a.input_size}, score > {a.score}, class-wise NMS 0.45; "
+        f.write(f"# gazeintent {MODELS[a.model].title} COCO @ {a.input_size}, score > {a.score}, class-wise NMS 0.45; "
                 f"'cell phone' boxes on '{video.name}' (1600x1200 px); written by scripts/detector_neon_clip.py\n")
         w.writerow(["frame", "x0", "y0", "x1", "y1", "score"])
         w.writerows(rows)

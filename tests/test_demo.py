@@ -48,7 +48,7 @@ def test_demo_with_detector_or_says_why_not(tmp_path):
     if s["boxes"].startswith("ground-truth"):
         assert "detector unavailable" in s["boxes"]  # fetch-model not run: the demo says so
     else:
-        assert "YOLOv3-tiny" in s["boxes"]
+        assert "YOLOv4-tiny" in s["boxes"]
         assert "cup" not in s["objects_not_detected"]
         # With the detector, track ids are the tracker's, not the scene's object ids: this is
         # where a second numbering used to give the cat's selection the label "person".

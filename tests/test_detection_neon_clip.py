@@ -1,4 +1,6 @@
-"""The detector on the real Neon scene clip reproduces tests/data/neon_phone_boxes.csv."""
+"""YOLOv3-tiny on the real Neon scene clip reproduces tests/data/neon_phone_boxes.csv (written with
+YOLOv3-tiny when it was the default detector; the default YOLOv4-tiny finds the phone in every
+frame, tests/test_detection_tracking.py)."""
 
 from __future__ import annotations
 
@@ -31,9 +33,9 @@ def _rows() -> dict[int, list[list[float]]]:
 def test_phone_boxes_csv_is_reproduced() -> None:
     if not VIDEO.is_file():
         pytest.skip(f"{VIDEO} not found: ../shared/data not present")
-    if not default_model_path(416).is_file():
-        pytest.skip("default model absent: run 'gazeintent fetch-model'")
-    det = load_default_detector(classes=["cell phone"], input_size=416)
+    if not default_model_path(416, "yolov3-tiny").is_file():
+        pytest.skip("YOLOv3-tiny absent: run 'gazeintent fetch-model --model yolov3-tiny'")
+    det = load_default_detector(classes=["cell phone"], input_size=416, model="yolov3-tiny")
     expected = _rows()
     check = {0, 20, 60, 100, 125, 143}
     cap = cv2.VideoCapture(str(VIDEO))

@@ -17,7 +17,7 @@ import pytest
 
 from gazeintent.adapters.detection import base
 from gazeintent.adapters.detection.darknet import convert_darknet
-from gazeintent.adapters.detection.models import ModelUnavailableError, ensure_default_model
+from gazeintent.adapters.detection.models import MODELS, ModelUnavailableError, ensure_default_model
 from gazeintent.adapters.detection.yolo import YoloOnnx
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,19 +46,21 @@ def _opencv_region_nms(boxes: np.ndarray, scores: np.ndarray, iou: float) -> np.
     return out
 
 
-def _model(size: int) -> Path:
-    """The default model at ``size``, converted locally from the cached darknet files if needed."""
+def _model(size: int, model: str) -> Path:
+    """``model`` at ``size``, converted locally from the cached darknet files if needed."""
     try:
-        return ensure_default_model(size, download=False)
+        return ensure_default_model(size, download=False, model=model)
     except ModelUnavailableError as exc:
-        pytest.skip(f"default model absent ({exc})")
+        pytest.skip(f"{model} absent ({exc})")
 
 
 @pytest.mark.parametrize("backend", ["onnxruntime", "opencv"])
 @pytest.mark.parametrize("size", [320, 416])
-def test_yolov3_tiny_matches_opencv4_darknet(size: int, backend: str) -> None:
-    vectors = json.loads((REF / f"yolov3-tiny_{size}.json").read_text())
-    det = YoloOnnx(_model(size), backend=backend, score_threshold=vectors["score_threshold"],
+@pytest.mark.parametrize("model", sorted(ref.COCO_MODELS))
+def test_coco_models_match_opencv4_darknet(model: str, size: int, backend: str) -> None:
+    vectors = json.loads((REF / f"{model}_{size}.json").read_text())
+    assert vectors["weights_sha256"] == MODELS[model].weights_sha256  # the very file fetch-model checks
+    det = YoloOnnx(_model(size, model), backend=backend, score_threshold=vectors["score_threshold"],
                    nms_threshold=vectors["nms_threshold"])
     images = ref.photo_images()
     n_compared = 0

@@ -127,12 +127,14 @@ def test_merge_duplicates_takes_the_union_of_nested_boxes_of_one_class() -> None
 
 
 def test_real_detector_boxes_on_the_neon_clip_give_one_phone_id(shared_data) -> None:
-    """The real YOLOv3-tiny output on the whole Neon clip, three times in a row (as a looped
-    stream): the phone keeps one id, labelled "cell phone" throughout."""
+    """The real output of the default detector (YOLOv4-tiny) on the whole Neon clip, three times in a row (as a looped
+    stream): the phone keeps one id, labelled "cell phone" throughout. (The detector also finds
+    the hand holding it, as "person" in a third of the frames: kept out here, the live loop test
+    runs without a class filter.)"""
     from gazeintent.adapters.detection.models import ModelUnavailableError, load_default_detector
 
     try:
-        detector = load_default_detector()
+        detector = load_default_detector(classes=["cell phone"])
     except ModelUnavailableError as e:
         pytest.skip(f"default detector not installed: {e}")
     cap = cv2.VideoCapture(str(shared_data / "neon_scene_phone_clip" / "raw" / "Neon Scene Camera v1 ps1.mp4"))

@@ -25,12 +25,14 @@ from gazeintent.adapters.detection.models import ensure_default_model
 from gazeintent.adapters.detection.yolo import infer_kind
 
 
-def _default(size: int = 320) -> Path:
-    """The default model at ``size``, converted locally from the cached darknet files if needed."""
+def _default(size: int = 320, model: str = "yolov3-tiny") -> Path:
+    """A cached model at ``size``, converted locally from the cached darknet files if needed.
+    YOLOv3-tiny unless told otherwise: the scores below are its darknet/OpenCV 4 scores (the
+    default YOLOv4-tiny has its own reference check, tests/test_detection_reference.py)."""
     try:
-        return ensure_default_model(size, download=False)
+        return ensure_default_model(size, download=False, model=model)
     except ModelUnavailableError as exc:
-        pytest.skip(f"default model absent ({exc})")
+        pytest.skip(f"{model} absent ({exc})")
 
 
 def _coffee_bgr() -> np.ndarray:
@@ -74,8 +76,9 @@ def test_class_filter_names_and_ids() -> None:
 
 
 def test_load_default_detector(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    _default(416)
-    det = load_default_detector(classes=["cup"])
+    _default(416, "yolov4-tiny")
+    det = load_default_detector(classes=["cup"])  # the default model: YOLOv4-tiny
+    assert Path(det.model_path).name == "yolov4-tiny-coco-416.onnx"
     assert det.input_size == (416, 416) and det.kind == "darknet_yolo"
     assert [d.label for d in det.detect(_coffee_bgr())] == ["cup"]
     monkeypatch.setenv("GAZEINTENT_MODEL_DIR", str(tmp_path))

@@ -10,7 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from gazeintent.apps.cli_args import existing_file, float_range, output_dir, output_file, yolo_input_size
+from gazeintent.apps.cli_args import (
+    existing_file,
+    float_range,
+    keyword_or_existing_file,
+    output_dir,
+    output_file,
+    yolo_input_size,
+)
 from gazeintent.method.types import Detection
 
 __all__ = ["add_arguments", "main", "draw_detections", "iter_frames"]
@@ -85,7 +92,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "model (run 'gazeintent fetch-model' once) unless --model is given."
     )
     parser.add_argument("inputs", nargs="+", type=existing_file, help="image files (png/jpg/…) or videos (mp4/avi/…)")
-    parser.add_argument("--model", type=existing_file, default=None, help="ONNX model (default: the cached YOLOv3-tiny COCO)")
+    from gazeintent.adapters.detection.models import DEFAULT_MODEL, MODELS
+
+    parser.add_argument("--model", type=keyword_or_existing_file(*MODELS), default=None,
+                        help=f"{' or '.join(MODELS)} (cached by 'gazeintent fetch-model --model NAME') or an ONNX "
+                             f"file (default: the cached {DEFAULT_MODEL} COCO)")
     parser.add_argument("--kind", default="auto", choices=["auto", "yolov2", "darknet_yolo", "yolov5", "yolov8"],
                         help="output layout of --model (default: from its metadata / output shapes)")
     parser.add_argument("--input-size", type=yolo_input_size, default=None,
@@ -113,14 +124,21 @@ def main(args: argparse.Namespace) -> int:
     import cv2
     from tqdm import tqdm
 
-    from gazeintent.adapters.detection.models import DEFAULT_INPUT_SIZE, ModelUnavailableError, load_default_detector
+    from gazeintent.adapters.detection.models import (
+        DEFAULT_INPUT_SIZE,
+        DEFAULT_MODEL,
+        MODELS,
+        ModelUnavailableError,
+        load_default_detector,
+    )
     from gazeintent.adapters.detection.yolo import YoloOnnx
     from gazeintent.method.tracking import ObjectTracker, merge_duplicates
 
     kw = dict(score_threshold=args.score, nms_threshold=args.nms, classes=_parse_classes(args.classes), backend=args.backend)
     try:
-        if args.model is None:
-            det = load_default_detector(input_size=args.input_size or DEFAULT_INPUT_SIZE, **kw)
+        if args.model is None or args.model in MODELS:
+            det = load_default_detector(input_size=args.input_size or DEFAULT_INPUT_SIZE,
+                                        model=args.model or DEFAULT_MODEL, **kw)
         else:
             det = YoloOnnx(args.model, kind=args.kind, input_size=args.input_size, **kw)
     except (ModelUnavailableError, FileNotFoundError, ValueError) as exc:

@@ -13,7 +13,7 @@ Box sources
     ``hand``: the hand-drawn boxes of ``tests/data/boxes_hand_<clip>.csv`` fed as
     :class:`~gazeintent.method.pipeline.TrackedFrame` (each object keeps one track id all along).
     ``detector``: the default detector (:func:`gazeintent.adapters.detection.models.load_default_detector`,
-    YOLOv3-tiny COCO) through the pipeline's duplicate merge and a fresh
+    YOLOv4-tiny COCO at 416) through the pipeline's duplicate merge and a fresh
     :class:`~gazeintent.method.tracking.ObjectTracker` per condition. The detector runs once
     per clip frame (:class:`CachedDetector`) and every condition reuses its output; its boxes are
     kept only for the COCO classes of the clip's labelled objects ("cell phone" on Neon, "person"

@@ -623,9 +623,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="world frame size if frames are not streamed (Pupil Core default 1280 720)")
     parser.add_argument("--address", default=None, help="Neon Companion address (default: discover)")
     parser.add_argument("--speed", type=positive_float, default=1.0, help="recording playback speed (default 1)")
-    parser.add_argument("--detector", default="default", type=keyword_or_existing_file("default", "scene", "none"),
-                        help="default (YOLOv3-tiny COCO, see 'gazeintent fetch-model'), an .onnx path, "
-                             "'scene' (the sim's ground-truth boxes) or 'none'")
+    from gazeintent.adapters.detection.models import DEFAULT_MODEL, MODELS
+
+    parser.add_argument("--detector", default="default", type=keyword_or_existing_file("default", *MODELS, "scene", "none"),
+                        help=f"default ({MODELS[DEFAULT_MODEL].title} COCO, see 'gazeintent fetch-model'), "
+                             f"{' or '.join(m for m in MODELS if m != DEFAULT_MODEL)} (fetch-model --model NAME), "
+                             "an .onnx path, 'scene' (the sim's ground-truth boxes) or 'none'")
     parser.add_argument("--classes", nargs="+", default=None, help="keep only these detector classes")
     parser.add_argument("--detect-hz", type=positive_float, default=15.0, metavar="HZ",
                         help="run the detector at most this often (default 15: every other frame at 30 fps); "
@@ -725,10 +728,11 @@ def _detector(args: argparse.Namespace, scene: Any) -> DetectFn | None:
     # One onnxruntime thread that does not spin: on 2 cores shared with the frame decoder and
     # the gaze loop it costs less CPU per run than the default pool (docs/benchmarks.md, "Live
     # loop on the real Neon clip"), and the detector's wall time is hidden by the tracker.
-    if args.detector == "default":
-        from gazeintent.adapters.detection.models import load_default_detector
+    from gazeintent.adapters.detection.models import DEFAULT_MODEL, MODELS, load_default_detector
 
-        return load_default_detector(classes=args.classes, **LIVE_DETECTOR_OPTIONS)
+    if args.detector == "default" or args.detector in MODELS:
+        model = DEFAULT_MODEL if args.detector == "default" else args.detector
+        return load_default_detector(classes=args.classes, model=model, **LIVE_DETECTOR_OPTIONS)
     from gazeintent.adapters.detection.yolo import YoloOnnx
 
     return YoloOnnx(Path(args.detector), classes=args.classes, **LIVE_DETECTOR_OPTIONS)
