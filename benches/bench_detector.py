@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
-"""Detector timing: the converted YOLOv3-tiny on onnxruntime vs OpenCV 5 DNN, at 320 and 416.
+"""Detector timing: a converted model (default: the default detector, YOLOv4-tiny) on onnxruntime
+vs OpenCV 5 DNN, at 320 and 416; then the default model against YOLOv3-tiny (the earlier default)
+on onnxruntime, calls interleaved, with the ratio.
 
 Both backends run the same ONNX file in the same process, one after the other, on the same
 images (scikit-image's coffee photo 600×400 and, if ../shared/data is present, a 1600×1200 Neon
 scene frame). Reported per image: the median (and minimum) wall time of the network alone (``infer`` on the
 prepared blob) and of the whole ``detect`` call (letterbox + network + decoding + NMS), and the
 ratio OpenCV / onnxruntime. The two backends' calls are interleaved so that both see the same
-load of a shared machine. Run: ``python benches/bench_detector.py [--repeats 30]``.
+load of a shared machine. Run: ``python benches/bench_detector.py [--repeats 30] [--model yolov3-tiny]``.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import skimage.data
 from tqdm import tqdm
 
 from gazeintent.adapters.detection import YoloOnnx, letterbox
-from gazeintent.adapters.detection.models import ensure_default_model
+from gazeintent.adapters.detection.models import DEFAULT_MODEL, MODELS, ensure_default_model
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -63,17 +65,19 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--sizes", type=int, nargs="+", default=[320, 416])
+    ap.add_argument("--model", choices=tuple(MODELS), default=DEFAULT_MODEL, help="model of the backend table")
     a = ap.parse_args()
     images = _images()
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores; onnxruntime {onnxruntime.__version__} "
-          f"(default threads), OpenCV {cv2.__version__} (cv2.getNumThreads()={cv2.getNumThreads()}); median of {a.repeats}")
+          f"(default threads), OpenCV {cv2.__version__} (cv2.getNumThreads()={cv2.getNumThreads()}); median of {a.repeats}; "
+          f"model {a.model}")
     print("| input | image | step | onnxruntime ms (median / min) | OpenCV DNN ms (median / min) "
           "| OpenCV / onnxruntime (median) |")
     print("|---|---|---|---|---|---|")
     jobs = [(s, n) for s in a.sizes for n in images]
     side_rows: list[str] = []
     for size, name in tqdm(jobs, desc="bench", leave=False):
-        path = ensure_default_model(size)
+        path = ensure_default_model(size, model=a.model)
         img = images[name]
         blob, _ = letterbox(img, size, size)
         ort_det, cv_det = YoloOnnx(path, backend="onnxruntime"), YoloOnnx(path, backend="opencv")
@@ -92,6 +96,17 @@ def main() -> int:
     print("\n| input | image | letterbox ms (median) | decode + NMS ms (median, numpy) |")
     print("|---|---|---|---|")
     print("\n".join(side_rows))
+    # The default against the earlier default, same backend (onnxruntime), calls interleaved.
+    other = "yolov3-tiny" if DEFAULT_MODEL != "yolov3-tiny" else "yolov4-tiny"
+    print(f"\n| input | image | {DEFAULT_MODEL} detect() ms (median / min) | {other} detect() ms (median / min) "
+          f"| {DEFAULT_MODEL} / {other} (median) |")
+    print("|---|---|---|---|---|")
+    for size, name in tqdm(jobs, desc="models", leave=False):
+        img = images[name]
+        dets = {m: YoloOnnx(ensure_default_model(size, model=m), backend="onnxruntime") for m in (DEFAULT_MODEL, other)}
+        r = _interleaved_ms({m: (lambda d=d: d.detect(img)) for m, d in dets.items()}, a.repeats)
+        (dm, dn), (om, on) = r[DEFAULT_MODEL], r[other]
+        print(f"| {size} | {name} | {dm:.1f} / {dn:.1f} | {om:.1f} / {on:.1f} | {dm / om:.2f}× |", flush=True)
     return 0
 
 

@@ -9,7 +9,7 @@ once up front and published as they are, like the MJPEG a camera hands Capture's
 (``--reencode``: the stand-in encodes every frame at publish time instead, which costs the
 stand-in process about half a core). This process runs :class:`gazeintent.adapters.sources.PupilCapture`
 and :class:`gazeintent.apps.live.LiveLoop` with what ``run`` builds (``live.make_pipeline`` with the
-default detector, YOLOv3-tiny 416 on onnxruntime; the tracker; the default classifier; the
+default detector, YOLOv4-tiny 416 on onnxruntime (YOLOv3-tiny until 2026-12-22); the tracker; the default classifier; the
 confidence gesture), and optionally the bag recorder (``--record h264|jpeg``).
 
 Printed (over the measurement window, after ``--warmup`` seconds):
@@ -168,8 +168,9 @@ class _TimedSocket:
 
 def instrument(stages: Stages, source: Any, pipeline: Any, writer: Any | None) -> Callable[[], None]:
     """Time every stage of the loop in place; returns a function undoing the module patches."""
-    from gazeintent.adapters.detection import tracking, yolo
+    from gazeintent.adapters.detection import yolo
     from gazeintent.adapters.sources import pupil_capture
+    from gazeintent.method import tracking
 
     undo: list[Callable[[], None]] = []
 
@@ -266,7 +267,7 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     if args.ort_spin is not None:
         det_kw["spinning"] = args.ort_spin == "on"
     try:
-        detector = load_default_detector(**det_kw)
+        detector = load_default_detector(model=args.detector_model, **det_kw)
     except ModelUnavailableError as e:
         print(f"SKIP: the default detector is not installed ('gazeintent fetch-model'): {e}")
         return None
@@ -556,6 +557,8 @@ def main() -> int:
                     help="also record a bag as 'run --record' does (default none)")
     ap.add_argument("--reencode", action="store_true",
                     help="the stand-in JPEG-encodes every frame at publish time (default: encoded once up front)")
+    ap.add_argument("--detector-model", default="yolov4-tiny", choices=("yolov4-tiny", "yolov3-tiny"),
+                    help="detector (default yolov4-tiny, run's default; yolov3-tiny: the earlier default)")
     ap.add_argument("--detect-hz", type=float, default=15.0, help="LiveLoop(detect_hz=) (default 15, run's default)")
     ap.add_argument("--ort-threads", type=int, default=None, help="onnxruntime intra-op threads (default: run's)")
     ap.add_argument("--ort-spin", choices=("on", "off"), default=None, help="onnxruntime thread spinning (default: run's)")
