@@ -7,7 +7,9 @@ in-box; the GazeEMDs share one hypothesis cache so saliency is computed once per
 
 * real clips (``gazeintent.apps.realdata``): Neon phone clip and the Pupil Invisible monitor clip
   (its burned-in overlay masked, :meth:`RealClip.masked_frame`), with the hand boxes and with the
-  default detector's boxes tracked by the pipeline's tracker (``load_default_detector`` through
+  boxes of a detector (``--detector-model``; default YOLOv3-tiny, the boxes the shipped defaults
+  were fitted on, although ``run``'s default detector is now YOLOv4-tiny) tracked by the
+  pipeline's tracker (``load_default_detector`` through
   the real-data evaluation's :class:`~gazeintent.apps.evaluation_real.CachedDetector` with its class
   filter, :func:`~gazeintent.apps.evaluation_real.detector_classes`), each under 17 calibration
   conditions: no offset, and 2.5° and 5° in 8 directions (:func:`gazeintent.apps.realdata.offset_gaze`);
@@ -51,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from gazeintent.adapters.detection.models import MODELS
 from gazeintent.apps import realdata
 from gazeintent.apps.evaluation_real import CachedDetector, detector_classes, name_box
 from gazeintent.method.classifiers import make_classifier
@@ -103,7 +106,8 @@ def _names(objects: tuple[Detection, ...], hand: dict[str, Detection]) -> dict[i
     return out
 
 
-def real_runs(clip_name: str, source: str, conditions: list[tuple[float, float]]) -> list[Run]:
+def real_runs(clip_name: str, source: str, conditions: list[tuple[float, float]],
+              detector_model: str = "yolov3-tiny") -> list[Run]:
     """The clip under every condition with ``source`` boxes ("hand" or "detector")."""
     clip = realdata.load_clip(clip_name)
     cam = clip.camera
@@ -112,7 +116,7 @@ def real_runs(clip_name: str, source: str, conditions: list[tuple[float, float]]
         from gazeintent.adapters.detection.models import load_default_detector
 
         # The real-data evaluation's detector cache and class filter (one per clip frame).
-        detector = CachedDetector(load_default_detector(), detector_classes(clip))
+        detector = CachedDetector(load_default_detector(model=detector_model), detector_classes(clip))
     # Objects per frame, tracked once (deterministic, independent of the gaze): the detector
     # through the pipeline's duplicate merge and tracker, as evaluation_real.run_clip does.
     tracker_pipe = Pipeline(make_classifier("inbox"), detector=detector)
@@ -466,6 +470,9 @@ def main() -> int:
     ap.add_argument("--fits", default="A,B,all",
                     help="which fits to run: fold A, fold B and/or the shipped defaults (all); e.g. run "
                          "'A,B' and 'all' in two processes")
+    ap.add_argument("--detector-model", choices=tuple(MODELS), default="yolov3-tiny",
+                    help="detector of the 'detector' box source (default yolov3-tiny: the shipped defaults were "
+                         "fitted on its boxes; run's default detector is yolov4-tiny, see docs/evaluation.md)")
     ap.add_argument("--grid", default="", help='JSON overrides of the search grid, e.g. {"recalibrate_s": [0]}')
     args = ap.parse_args()
     cache: dict[str, Any] = {}
@@ -476,9 +483,9 @@ def main() -> int:
     runs: dict[str, list[Run]] = {}
     for clip in realdata.CLIPS:
         for src in args.sources.split(","):
-            key = f"runs:{clip}:{src}:{len(conds)}"
+            key = f"runs:{clip}:{src}:{len(conds)}:{args.detector_model}"
             if key not in cache:
-                cache[key] = real_runs(clip, src, conds)
+                cache[key] = real_runs(clip, src, conds, args.detector_model)
                 args.cache.write_bytes(pickle.dumps(cache))
             runs[f"{clip}:{src}"] = cache[key]
             print(f"{clip} {src}: {len(cache[key])} conditions ({time.time() - t0:.0f} s)", flush=True)
