@@ -37,9 +37,10 @@ __all__ = ["add_arguments", "main", "run_demo", "detect_scene"]
 
 log = logging.getLogger(__name__)
 
-# The demo shows the table from closer than the evaluation (objects × 2, ~200–270 px) so that
-# the tiny YOLOs find them in the 1280×720 frame.
-DEMO_SCALE = 2.0
+# The demo shows the table from closer than the evaluation (objects × 2.5, ~250–340 px) so that
+# the tiny YOLO finds them in the 1280×720 frame with scores the tracker opens tracks on (≥ 0.5):
+# at × 2 YOLOv4-tiny scores the cup 0.39 (YOLOv3-tiny 0.89), at × 2.5 0.81.
+DEMO_SCALE = 2.5
 # The detector runs on every 6th world frame (the scene is static; on 2 cores a 416 tiny YOLO
 # pass takes ~50–100 ms, so running it on every frame would dominate the demo's run time).
 DETECTOR_HZ = 5.0

@@ -128,7 +128,7 @@ def table_scene(names: list[str] | None = None, scale: float = 1.0) -> Scene:
     """The default table: cup, cat, person and shuttle (or the given subset of them).
 
     ``scale`` > 1 shows the objects as from closer (sizes × scale about the canvas centre),
-    e.g. ``scale=2`` for the demo, where YOLOv3-tiny must find them in a 1280×720 frame.
+    e.g. ``scale=2.5`` for the demo, where the tiny YOLO must find them in a 1280×720 frame.
     """
     names = list(TABLE_LAYOUT) if names is None else names
     if not (0.2 <= scale <= 3.0):
