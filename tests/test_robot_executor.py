@@ -92,7 +92,11 @@ class Sim:
     def records(self) -> list[dict[str, Any]]:
         if not self.log.exists():
             return []
-        return [json.loads(line) for line in self.log.read_text().splitlines() if line.strip()]
+        # The simulator appends while we read: a last line without its newline is still being
+        # written (seen once on a loaded machine: a JSON string cut mid-way), not a record yet.
+        text = self.log.read_text()
+        complete = text if text.endswith("\n") else text[: text.rfind("\n") + 1]
+        return [json.loads(line) for line in complete.splitlines() if line.strip()]
 
     def stop(self) -> str:
         if self.proc.poll() is None:

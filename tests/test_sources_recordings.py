@@ -181,5 +181,5 @@ def test_neon_realtime_without_the_extra_says_what_to_install(monkeypatch: pytes
     from gazeintent.adapters.sources import NeonRealtime
 
     monkeypatch.setitem(sys.modules, "pupil_labs.realtime_api", None)  # as if not installed
-    with pytest.raises(ImportError, match=r"pip install 'gazeintent\[neon\]' \(package pupil-labs-realtime-api\)"):
+    with pytest.raises(ImportError, match=r"pip install 'gazeintent\[neon\]' \(package pupil-labs-realtime-api;"):
         NeonRealtime(address="127.0.0.1")
