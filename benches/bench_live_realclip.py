@@ -557,8 +557,10 @@ def main() -> int:
                     help="also record a bag as 'run --record' does (default none)")
     ap.add_argument("--reencode", action="store_true",
                     help="the stand-in JPEG-encodes every frame at publish time (default: encoded once up front)")
-    ap.add_argument("--detector-model", default="yolov4-tiny", choices=("yolov4-tiny", "yolov3-tiny"),
-                    help="detector (default yolov4-tiny, run's default; yolov3-tiny: the earlier default)")
+    from gazeintent.adapters.detection.models import DEFAULT_MODEL, MODELS
+
+    ap.add_argument("--detector-model", default=DEFAULT_MODEL, choices=tuple(MODELS),
+                    help=f"detector (default {DEFAULT_MODEL}, run's default)")
     ap.add_argument("--detect-hz", type=float, default=15.0, help="LiveLoop(detect_hz=) (default 15, run's default)")
     ap.add_argument("--ort-threads", type=int, default=None, help="onnxruntime intra-op threads (default: run's)")
     ap.add_argument("--ort-spin", choices=("on", "off"), default=None, help="onnxruntime thread spinning (default: run's)")

@@ -106,8 +106,13 @@ def _names(objects: tuple[Detection, ...], hand: dict[str, Detection]) -> dict[i
     return out
 
 
+# The detector whose boxes the shipped defaults were fitted on (run's default is YOLOv4-tiny since
+# 2026-12-22; refits on its boxes were tried and not adopted, docs/evaluation.md).
+FIT_DETECTOR = "yolov3-tiny"
+
+
 def real_runs(clip_name: str, source: str, conditions: list[tuple[float, float]],
-              detector_model: str = "yolov3-tiny") -> list[Run]:
+              detector_model: str = FIT_DETECTOR) -> list[Run]:
     """The clip under every condition with ``source`` boxes ("hand" or "detector")."""
     clip = realdata.load_clip(clip_name)
     cam = clip.camera
@@ -470,8 +475,8 @@ def main() -> int:
     ap.add_argument("--fits", default="A,B,all",
                     help="which fits to run: fold A, fold B and/or the shipped defaults (all); e.g. run "
                          "'A,B' and 'all' in two processes")
-    ap.add_argument("--detector-model", choices=tuple(MODELS), default="yolov3-tiny",
-                    help="detector of the 'detector' box source (default yolov3-tiny: the shipped defaults were "
+    ap.add_argument("--detector-model", choices=tuple(MODELS), default=FIT_DETECTOR,
+                    help=f"detector of the 'detector' box source (default {FIT_DETECTOR}: the shipped defaults were "
                          "fitted on its boxes; run's default detector is yolov4-tiny, see docs/evaluation.md)")
     ap.add_argument("--grid", default="", help='JSON overrides of the search grid, e.g. {"recalibrate_s": [0]}')
     args = ap.parse_args()

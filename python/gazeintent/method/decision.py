@@ -691,7 +691,7 @@ class DecisionModel:
         if self.uses_emd:
             self.emd.prepare(frame, detections)
         else:
-            validate_frame(frame.image if isinstance(frame, Frame) else frame)
+            _validate(frame)
 
     def update(self, frame: Frame | np.ndarray | None, detections: Sequence[Detection] | None,
                gaze: Iterable[GazeSample], *, eye_events: Iterable[EyeEvent] | None = None) -> Decision:
@@ -724,23 +724,24 @@ class DecisionModel:
         target: int | None = None
         use_emd = self.uses_emd
         if not use_emd:
+            # The cue weighs nothing: GazeEMD's window still sees every sample (validation,
+            # dropped counts, and a correct window should the evidence or ``record`` change),
+            # all at once, and the cue is inf (capped by the cue; its weight is 0).
             if frame is not None:
-                validate_frame(frame.image if isinstance(frame, Frame) else frame)
+                _validate(frame)
             if events:
                 self.emd.window.add_eye_events(events)
-            events = None
-        if not samples:
-            if use_emd:
-                return self._decision(self.emd.update(frame, detections, [], eye_events=events).timestamp)
-            w = self.emd.window.last_timestamp
-            return self._decision(w if math.isfinite(w) else (self._last_t if math.isfinite(self._last_t) else 0.0))
+            self.emd.window.push(samples)
+            no_emd = self._no_emd(geom)
+            if not samples:
+                w = self.emd.window.last_timestamp
+                return self._decision(w if math.isfinite(w) else (self._last_t if math.isfinite(self._last_t) else 0.0))
+        elif not samples:
+            return self._decision(self.emd.update(frame, detections, [], eye_events=events).timestamp)
         for g in samples:
             changed = first and (frame is not None or detections is not None)
             if not use_emd:
-                # The cue weighs nothing: the window still sees the sample (validation, dropped
-                # counts, and a correct window should the evidence or ``record`` change).
-                self.emd.window.push([g])
-                emd = self._no_emd(geom)
+                emd = no_emd
             elif (changed or self._emd_last is None or self._emd_geom is not geom
                     or not (0.0 <= g.timestamp - self._emd_t < self.emd_interval_s)):
                 d = self.emd.update(frame if first else None, detections if first else None, [g],
@@ -769,7 +770,7 @@ class DecisionModel:
         return self._decision(self._last_t, target)
 
     def _no_emd(self, geom: Geometry) -> tuple[float, ...]:
-        # inf is what GazeEMD reports for "no distance"; the cue caps it, and its weight is 0.
+        # inf is what GazeEMD reports for "no distance".
         if self._inf_geom is not geom:
             self._inf_emd, self._inf_geom = (math.inf,) * len(geom.ids), geom
         self._emd_last = None  # should ``uses_emd`` turn true, the next sample computes the EMD
@@ -790,6 +791,10 @@ class DecisionModel:
 
         return DecisionModel(self.camera, replace(self.filter.params, **changes), self.filter.evidence,
                              GazeEMD(config=self.emd.config), emd_interval_s=self.emd_interval_s)
+
+
+def _validate(frame: Frame | np.ndarray) -> None:
+    validate_frame(frame.image if isinstance(frame, Frame) else frame)
 
 
 def default_classifier(camera: CameraIntrinsics | None = None, seed: int = 0) -> Any:
