@@ -10,8 +10,9 @@ in-box; the GazeEMDs share one hypothesis cache so saliency is computed once per
   boxes of a detector (``--detector-model``; default YOLOv3-tiny, the boxes the shipped defaults
   were fitted on, although ``run``'s default detector is now YOLOv4-tiny) tracked by the
   pipeline's tracker (``load_default_detector`` through
-  the real-data evaluation's :class:`~gazeintent.apps.evaluation_real.CachedDetector` with its class
-  filter, :func:`~gazeintent.apps.evaluation_real.detector_classes`), each under 17 calibration
+  the real-data evaluation's :class:`~gazeintent.apps.evaluation_real.CachedDetector` with the class
+  filter :func:`~gazeintent.apps.evaluation_real.detector_classes` — the labelled objects' classes,
+  the protocol of the shipped fit; the evaluation itself keeps every class), each under 17 calibration
   conditions: no offset, and 2.5° and 5° in 8 directions (:func:`gazeintent.apps.realdata.offset_gaze`);
 * simulator (``gazeintent.apps.evaluation``): Observing Objects recordings of the tuning participants
   (base seed 101, 2 participants × 4 objects) and the evaluation participants (base seed 0,
@@ -120,7 +121,9 @@ def real_runs(clip_name: str, source: str, conditions: list[tuple[float, float]]
     if source == "detector":
         from gazeintent.adapters.detection.models import load_default_detector
 
-        # The real-data evaluation's detector cache and class filter (one per clip frame).
+        # The real-data evaluation's detector cache (one run per clip frame), with the labelled
+        # objects' classes only: the protocol the shipped defaults were fitted under. ``gazeintent
+        # eval`` keeps every class since 2026-12-22 (the live loop's input); not refitted.
         detector = CachedDetector(load_default_detector(model=detector_model), detector_classes(clip))
     # Objects per frame, tracked once (deterministic, independent of the gaze): the detector
     # through the pipeline's duplicate merge and tracker, as evaluation_real.run_clip does.

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +71,8 @@ def test_name_box_by_iou() -> None:
     assert er.name_box(Detection(1, 0, 11, 10, "person", track_id=2), hand) == "a"
     assert er.name_box(Detection(100, 100, 110, 110, "person"), hand) == er.OTHER
     assert er.name_box(Detection(0, 0, 10, 10, "person"), {}) == er.OTHER
+    # the right place under the wrong label: the robot would receive "cup", not the person
+    assert er.name_box(Detection(0, 0, 10, 10, "cup", track_id=1), hand) == er.OTHER
 
 
 def test_cached_detector_runs_once_per_frame() -> None:
@@ -176,7 +178,7 @@ def test_detector_path_tracks_and_maps_by_iou(shared_data: Path) -> None:
         seen.append(f)
         out = [Detection(d.x0 + rng.normal(0, 1), d.y0 + rng.normal(0, 1), d.x1 + rng.normal(0, 1), d.y1 + rng.normal(0, 1),
                          d.label, 0.9, d.class_id) for d in clip.boxes[f].values()]
-        out.append(Detection(0, 0, 50, 50, "cup", 0.9, 41))  # not a labelled class: filtered out
+        out.append(Detection(0, 0, 50, 50, "cup", 0.9, 41))  # not labelled, kept, never looked at
         rng.shuffle(out)  # type: ignore[arg-type]
         return out
 
@@ -187,3 +189,31 @@ def test_detector_path_tracks_and_maps_by_iou(shared_data: Path) -> None:
     names = er.name_decisions(run.decided[conds[0]], clip)
     assert er.OTHER not in names
     assert realdata.cohen_kappa(clip.labels, names) > 0.9
+
+
+def test_detector_keeps_every_class_and_names_by_label(shared_data: Path) -> None:
+    """As in the live loop, every class the detector reports reaches the classifiers, and a
+    decision is only right if it carries the looked-at object's class: a stand-in detector that
+    calls person_4 "tv" makes in-box decide that box, which the evaluation must count wrong."""
+    clip = _clip(shared_data, realdata.PI_CLIP)
+
+    def detect_as(relabel: dict[str, str]) -> Callable[[np.ndarray], list[Detection]]:
+        seen = [0]
+
+        def detect(image: np.ndarray) -> list[Detection]:
+            f = seen[0]
+            seen[0] += 1
+            return [Detection(d.x0, d.y0, d.x1, d.y1, relabel.get(k, d.label), 0.9, d.class_id)
+                    for k, d in clip.boxes[f].items()]
+        return detect
+
+    cond = er.Condition("detector", "inbox", er.Offset(0.0, 0.0), masked=False)
+    kappa = {}
+    for case, relabel in (("true", {}), ("tv", {"person_4": "tv"})):
+        run = er.run_clip(clip, [cond], detect_as(relabel), progress=False)
+        names = er.name_decisions(run.decided[cond], clip)
+        kappa[case] = realdata.cohen_kappa(clip.labels, names)
+        if case == "tv":
+            looked = [n for n, lab in zip(names, clip.labels) if lab == "person_4"]
+            assert looked.count(er.OTHER) > 0.8 * len(looked)  # decided, kept, and named wrong
+    assert kappa["true"] > 0.9 and kappa["tv"] < 0.5

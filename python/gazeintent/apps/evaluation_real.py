@@ -15,9 +15,11 @@ Box sources
     ``detector``: the default detector (:func:`gazeintent.adapters.detection.models.load_default_detector`,
     YOLOv4-tiny COCO at 416) through the pipeline's duplicate merge and a fresh
     :class:`~gazeintent.method.tracking.ObjectTracker` per condition. The detector runs once
-    per clip frame (:class:`CachedDetector`) and every condition reuses its output; its boxes are
-    kept only for the COCO classes of the clip's labelled objects ("cell phone" on Neon, "person"
-    on PI), because only those objects have ground truth.
+    per clip frame (:class:`CachedDetector`) and every condition reuses its output. Every class
+    the detector reports is kept, as in the live loop: a track on the hand holding the phone, or
+    on the monitor around the people, is what a method can wrongly decide and the robot would
+    then receive. (Until 2026-12-22 only the labelled objects' classes were kept,
+    :func:`detector_classes`; ``benches/fit_decision.py`` still fits on those.)
 
 Offsets
     0, and 2.5° and 5° in 8 directions (:func:`offset_conditions`; 17 conditions), injected with
@@ -28,10 +30,12 @@ Offsets
 Decision → labelled object
     A decision names a track; the decided track's box (the objects in force at that sample) is
     matched to the hand boxes of the sample's frame by IoU (:func:`name_box`): the hand box it
-    overlaps most names it, :data:`OTHER` when no hand box reaches :data:`MIN_IOU` (a detection
-    of something unlabelled: always wrong), :data:`~gazeintent.apps.realdata.NOTHING` without a
-    target. For hand boxes the match is the box itself (IoU 1); for detector tracks it is what
-    makes "the tracker's id 3" comparable with "person_4".
+    overlaps most names it if the decided box carries that object's class (the label the robot
+    would receive), :data:`OTHER` when no hand box reaches :data:`MIN_IOU` or the class differs
+    (a detection of something unlabelled, or the right place under the wrong label: always
+    wrong), :data:`~gazeintent.apps.realdata.NOTHING` without a target. For hand boxes the match
+    is the box itself (IoU 1); for detector tracks it is what makes "the tracker's id 3"
+    comparable with "person_4".
 
 Scores (per condition, over the labelled samples): accuracy, Cohen's κ over the classes
 {labelled objects, none, other}, decision flips per second during steady looks, and time from
@@ -184,17 +188,20 @@ class CachedDetector:
 
 
 def detector_classes(clip: RealClip) -> list[str]:
-    """The detector classes kept on ``clip``: the COCO classes of its labelled objects ("cell
-    phone" on Neon, "person" on PI) — only those objects have ground truth, so any other class
-    would only ever be scored :data:`OTHER`."""
+    """The COCO classes of ``clip``'s labelled objects ("cell phone" on Neon, "person" on PI):
+    the class filter ``benches/fit_decision.py`` fits under (``run_clip(..., classes=...)``).
+    The evaluation itself keeps every class, as the live loop does: a decision on another class
+    is scored :data:`OTHER`, which is what it is for the robot."""
     return sorted({realdata.COCO_CLASS.get(o, o) for o in clip.object_ids})
 
 
 def name_box(box: Detection | None, hand: Mapping[str, Detection], min_iou: float = MIN_IOU) -> str:
     """The labelled object a decided box stands for: the hand box it overlaps most (IoU), or
-    :data:`OTHER` when none reaches ``min_iou``; :data:`NOTHING` for no box. The one mapping of
-    decisions to labels: the real-data evaluation and ``benches/fit_decision.py`` (which fits
-    and scores the decision model) both name tracks through it."""
+    :data:`OTHER` when none reaches ``min_iou`` or when the box's label is not that object's
+    class (the robot receives the label: a "person" track on the hand holding the phone is not
+    the phone); :data:`NOTHING` for no box. The one mapping of decisions to labels: the
+    real-data evaluation and ``benches/fit_decision.py`` (which fits and scores the decision
+    model) both name tracks through it."""
     if box is None:
         return NOTHING
     if not hand:
@@ -203,7 +210,7 @@ def name_box(box: Detection | None, hand: Mapping[str, Detection], min_iou: floa
     iou = box_iou_matrix(np.array([[box.x0, box.y0, box.x1, box.y1]]),
                          np.array([[d.x0, d.y0, d.x1, d.y1] for d in hand.values()]))[0]
     j = int(np.argmax(iou))
-    return names[j] if iou[j] >= min_iou else OTHER
+    return names[j] if iou[j] >= min_iou and box.label == hand[names[j]].label else OTHER
 
 
 def name_decisions(
@@ -249,18 +256,19 @@ def run_clip(
     *,
     seed: int = 0,
     progress: bool = True,
+    classes: Sequence[str] | None = None,
 ) -> ClipRun:
     """Feed ``clip`` through one Pipeline per condition, all in one pass over the frames (each
     frame decoded, masked and detected once). Frames go in at their timestamps, each followed by
     the gaze samples shown with it; a ``hand`` condition gets ``TrackedFrame(frame, hand boxes)``,
     a ``detector`` condition the bare frame (its pipeline detects through the shared
-    :class:`CachedDetector` and tracks with its own ObjectTracker). A method that cannot be built
-    (e.g. it needs something the clip lacks) is recorded in ``failed`` and left out."""
+    :class:`CachedDetector` and tracks with its own ObjectTracker). ``classes``: the detector
+    classes kept (None: every class, as the live loop). A method that cannot be built (e.g. it
+    needs something the clip lacks) is recorded in ``failed`` and left out."""
     from gazeintent.method.tracking import ObjectTracker
 
     t0 = time.perf_counter()
     overlay = realdata.mask_radius_px(clip.name) > 0
-    classes = detector_classes(clip)
     cached = {m: CachedDetector(detector, classes) for m in (True, False)} if detector is not None else {}
     shifted: dict[Offset, list[GazeSample]] = {}
     pipes: dict[Condition, Pipeline] = {}
