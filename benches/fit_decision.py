@@ -110,21 +110,25 @@ def _names(objects: tuple[Detection, ...], hand: dict[str, Detection]) -> dict[i
 # The detector whose boxes the shipped defaults were fitted on (run's default is YOLOv4-tiny since
 # 2026-12-22; refits on its boxes were tried and not adopted, docs/evaluation.md).
 FIT_DETECTOR = "yolov3-tiny"
+# ... and the detector classes they kept: the labelled objects' only (evaluation_real.detector_classes).
+FIT_CLASSES = "labelled"
 
 
 def real_runs(clip_name: str, source: str, conditions: list[tuple[float, float]],
-              detector_model: str = FIT_DETECTOR) -> list[Run]:
-    """The clip under every condition with ``source`` boxes ("hand" or "detector")."""
+              detector_model: str = FIT_DETECTOR, classes: str = FIT_CLASSES) -> list[Run]:
+    """The clip under every condition with ``source`` boxes ("hand" or "detector"); ``classes``:
+    the detector classes kept, "labelled" (the labelled objects' classes) or "all"."""
     clip = realdata.load_clip(clip_name)
     cam = clip.camera
     detector = None
     if source == "detector":
         from gazeintent.adapters.detection.models import load_default_detector
 
-        # The real-data evaluation's detector cache (one run per clip frame), with the labelled
-        # objects' classes only: the protocol the shipped defaults were fitted under. ``gazeintent
-        # eval`` keeps every class since 2026-12-22 (the live loop's input); not refitted.
-        detector = CachedDetector(load_default_detector(model=detector_model), detector_classes(clip))
+        # The real-data evaluation's detector cache (one run per clip frame). "labelled" is the
+        # protocol the shipped defaults were fitted under; ``gazeintent eval`` keeps every class
+        # since 2026-12-22 (the live loop's input), which "all" reproduces.
+        keep = detector_classes(clip) if classes == "labelled" else None
+        detector = CachedDetector(load_default_detector(model=detector_model), keep)
     # Objects per frame, tracked once (deterministic, independent of the gaze): the detector
     # through the pipeline's duplicate merge and tracker, as evaluation_real.run_clip does.
     tracker_pipe = Pipeline(make_classifier("inbox"), detector=detector)
@@ -481,6 +485,9 @@ def main() -> int:
     ap.add_argument("--detector-model", choices=tuple(MODELS), default=FIT_DETECTOR,
                     help=f"detector of the 'detector' box source (default {FIT_DETECTOR}: the shipped defaults were "
                          "fitted on its boxes; run's default detector is yolov4-tiny, see docs/evaluation.md)")
+    ap.add_argument("--classes", choices=("labelled", "all"), default=FIT_CLASSES,
+                    help=f"detector classes kept (default {FIT_CLASSES}: the labelled objects' classes, the shipped "
+                         "fit's protocol; 'all': every class, as the live loop and gazeintent eval)")
     ap.add_argument("--grid", default="", help='JSON overrides of the search grid, e.g. {"recalibrate_s": [0]}')
     args = ap.parse_args()
     cache: dict[str, Any] = {}
@@ -492,8 +499,10 @@ def main() -> int:
     for clip in realdata.CLIPS:
         for src in args.sources.split(","):
             key = f"runs:{clip}:{src}:{len(conds)}:{args.detector_model}"
+            if args.classes != FIT_CLASSES:
+                key += f":{args.classes}"
             if key not in cache:
-                cache[key] = real_runs(clip, src, conds, args.detector_model)
+                cache[key] = real_runs(clip, src, conds, args.detector_model, args.classes)
                 args.cache.write_bytes(pickle.dumps(cache))
             runs[f"{clip}:{src}"] = cache[key]
             print(f"{clip} {src}: {len(cache[key])} conditions ({time.time() - t0:.0f} s)", flush=True)
