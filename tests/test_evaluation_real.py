@@ -133,6 +133,7 @@ def test_quick_real_run_through_the_cli(shared_data: Path, tmp_path: Path, regis
             for sc in s["offsets"].values():
                 assert 0.0 <= sc["accuracy"] <= 1.0 and sc["looks"] > 0 and 0 <= sc["looks_missed"] <= sc["looks"]
                 assert sc["flips_per_s"] >= 0 and 0 <= sc["time_to_correct_s"]
+                assert 0 <= sc["wrong_object"] <= 1 - sc["accuracy"] + 1e-12  # a subset of the errors
         inbox = e["results"]["hand"]["inbox"]
         assert inbox["no_offset"]["kappa"] > 0.9 and inbox["no_offset"]["accuracy"] > 0.95
         # 5° off (the quick run's last offset) the in-box rule loses samples

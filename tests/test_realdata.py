@@ -98,6 +98,16 @@ def test_accuracy_and_kappa_known_values():
         rd.accuracy(["a"], ["a", "b"])
 
 
+def test_wrong_object_rate_counts_other_objects_not_misses():
+    truth = ["a", "a", "a", "none", "none", None, "b"]
+    pred = ["a", "b", None, "a", "none", "b", "none"]
+    # wrong objects: "b" for a, "a" while looking at nothing; the misses (None, "none") do not
+    # count, nor does the unlabelled sample
+    assert rd.wrong_object_rate(truth, pred) == pytest.approx(2 / 6)
+    assert rd.wrong_object_rate(["a"], ["a"]) == 0.0
+    assert math.isnan(rd.wrong_object_rate([None], ["a"]))
+
+
 def test_looks_flips_and_latency_known_values():
     t = np.arange(10) * 0.1
     truth = ["a"] * 5 + [None] + ["b"] * 4

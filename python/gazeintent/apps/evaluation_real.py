@@ -326,7 +326,9 @@ def run_clip(
 def score(clip: RealClip, pred: Sequence[str]) -> dict[str, float | int]:
     """The scores of one condition's per-sample object names against ``clip.labels``.
 
-    ``accuracy`` and ``kappa`` over the labelled samples; ``flips_per_s``: decision changes per
+    ``accuracy`` and ``kappa`` over the labelled samples; ``wrong_object``: the share of them
+    decided as an object other than the labelled one
+    (:func:`gazeintent.apps.realdata.wrong_object_rate`); ``flips_per_s``: decision changes per
     second inside steady looks (:func:`gazeintent.apps.realdata.flips_per_second`);
     ``time_to_correct_s``: mean over the looks at an object of the time from the look's start to
     its first correct decision, where a look never decided right counts with its whole duration
@@ -340,6 +342,7 @@ def score(clip: RealClip, pred: Sequence[str]) -> dict[str, float | int]:
     return {
         "accuracy": realdata.accuracy(truth, pred),
         "kappa": realdata.cohen_kappa(truth, pred),
+        "wrong_object": realdata.wrong_object_rate(truth, pred),
         "flips_per_s": realdata.flips_per_second(times, truth, pred),
         "time_to_correct_s": float(np.mean(vals)) if vals else math.nan,
         "looks": len(lat),
@@ -347,7 +350,7 @@ def score(clip: RealClip, pred: Sequence[str]) -> dict[str, float | int]:
     }
 
 
-_WORSE_IS_HIGHER = ("flips_per_s", "time_to_correct_s", "looks_missed")
+_WORSE_IS_HIGHER = ("wrong_object", "flips_per_s", "time_to_correct_s", "looks_missed")
 
 
 def summarise(per_offset: Mapping[str, Mapping[str, float | int]]) -> dict[str, Any]:
@@ -560,17 +563,19 @@ def results_markdown(real: Mapping[str, Any]) -> str:
         out += [f"**{clip}** — {e['labelled']} of {e['samples']} gaze samples labelled ({counts}); "
                 f"{e['frames']} frames; {e['conditions']} conditions in {e['elapsed_s']:.0f} s "
                 f"(detector: {e['detector_runs']} runs, {e['detector_s']:.0f} s)", "",
-                "| boxes | method | acc | κ | flips/s | t→correct s (missed/looks) | acc worst / mean | κ worst / mean "
-                "| flips/s worst / mean | t→correct worst / mean |",
-                "|---|---|---|---|---|---|---|---|---|---|"]
+                "| boxes | method | acc | κ | wrong obj | flips/s | t→correct s (missed/looks) | acc worst / mean "
+                "| κ worst / mean | wrong obj worst / mean | flips/s worst / mean | t→correct worst / mean |",
+                "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for b, per_m in e["results"].items():
             for m, s in per_m.items():
                 z = s.get("no_offset") or {}
                 w, mn = s.get("worst", {}), s.get("mean", {})
                 out.append(
-                    f"| {b} | {m} | {_f(z.get('accuracy'))} | {_f(z.get('kappa'))} | {_f(z.get('flips_per_s'), 1)} | "
+                    f"| {b} | {m} | {_f(z.get('accuracy'))} | {_f(z.get('kappa'))} | {_f(z.get('wrong_object'))} | "
+                    f"{_f(z.get('flips_per_s'), 1)} | "
                     f"{_f(z.get('time_to_correct_s'))} ({z.get('looks_missed', '–')}/{z.get('looks', '–')}) | "
                     f"{_f(w.get('accuracy'))} / {_f(mn.get('accuracy'))} | {_f(w.get('kappa'))} / {_f(mn.get('kappa'))} | "
+                    f"{_f(w.get('wrong_object'))} / {_f(mn.get('wrong_object'))} | "
                     f"{_f(w.get('flips_per_s'), 1)} / {_f(mn.get('flips_per_s'), 1)} | "
                     f"{_f(w.get('time_to_correct_s'))} / {_f(mn.get('time_to_correct_s'))} |")
         if e.get("failed"):
@@ -587,6 +592,8 @@ def results_markdown(real: Mapping[str, Any]) -> str:
         out.append("")
     out.append(f"Worst and mean over the {n_off} offset conditions "
                f"({', '.join(o for o in real.get('offsets', []) if o != '0')}: size° @ direction°, 0 = right, 90 = down). "
-               f"t→correct: mean over looks at an object, a look never decided right counts with its whole duration. "
+               f"wrong obj: share of the labelled samples decided as another object than the labelled one (a miss "
+               f"does not count). t→correct: mean over looks at an object, a look never decided right counts with "
+               f"its whole duration. "
                f"Total {real.get('elapsed_s', math.nan):.0f} s.")
     return "\n".join(out)

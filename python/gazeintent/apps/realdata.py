@@ -83,6 +83,7 @@ __all__ = [
     "labelled_mask",
     "accuracy",
     "cohen_kappa",
+    "wrong_object_rate",
     "looks",
     "flips_per_second",
     "time_to_correct",
@@ -585,6 +586,18 @@ def cohen_kappa(truth: Sequence[str | None], pred: Sequence[str | None]) -> floa
     if not t or len(set(t) | set(p)) < 2:
         return math.nan
     return float(cohen_kappa_score(t, p))
+
+
+def wrong_object_rate(truth: Sequence[str | None], pred: Sequence[str | None]) -> float:
+    """Fraction of labelled samples decided as an object that is not the labelled one: another
+    object while the wearer looks at one, or any object while the label is :data:`NOTHING`.
+    A miss (``pred`` None or :data:`NOTHING`) does not count. For a robot this is the costly
+    error: a closure then selects the wrong object, where a miss only selects nothing. NaN when
+    no sample is labelled."""
+    t, p = _pairs(truth, pred)
+    if not t:
+        return math.nan
+    return sum(1 for a, b in zip(t, p) if b != a and b != NOTHING) / len(t)
 
 
 @dataclass(frozen=True)
