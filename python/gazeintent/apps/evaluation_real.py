@@ -38,7 +38,8 @@ Decision → labelled object
     comparable with "person_4".
 
 Scores (per condition, over the labelled samples): accuracy, Cohen's κ over the classes
-{labelled objects, none, other}, decision flips per second during steady looks, and time from
+{labelled objects, none, other}, the share decided as a wrong object (a miss does not count),
+decision flips per second during steady looks, and time from
 the start of a look at an object to its first correct decision (:func:`score`).
 
 The Pupil Invisible video has the gaze overlay burned in where the wearer looks, which
