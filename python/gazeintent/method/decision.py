@@ -645,8 +645,6 @@ class DecisionModel:
         self.emd_interval_s = float(emd_interval_s)
         self._emd_last: tuple[float, ...] | None = None
         self._emd_geom: Geometry | None = None  # the objects _emd_last is for
-        self._inf_emd: tuple[float, ...] = ()
-        self._inf_geom: Geometry | None = None
         if camera is not None:
             _scale_grid(camera)  # built once per camera (~0.1 s), here rather than on the gaze path
         self._emd_t = -math.inf
@@ -732,7 +730,8 @@ class DecisionModel:
             if events:
                 self.emd.window.add_eye_events(events)
             self.emd.window.push(samples)
-            no_emd = self._no_emd(geom)
+            no_emd = (math.inf,) * len(geom.ids)  # inf is what GazeEMD reports for "no distance"
+            self._emd_last = None  # should ``uses_emd`` turn true, the next sample computes the EMD
             if not samples:
                 w = self.emd.window.last_timestamp
                 return self._decision(w if math.isfinite(w) else (self._last_t if math.isfinite(self._last_t) else 0.0))
@@ -768,13 +767,6 @@ class DecisionModel:
                 self.record.append(step)
             target = self.filter.step(step)
         return self._decision(self._last_t, target)
-
-    def _no_emd(self, geom: Geometry) -> tuple[float, ...]:
-        # inf is what GazeEMD reports for "no distance".
-        if self._inf_geom is not geom:
-            self._inf_emd, self._inf_geom = (math.inf,) * len(geom.ids), geom
-        self._emd_last = None  # should ``uses_emd`` turn true, the next sample computes the EMD
-        return self._inf_emd
 
     def _decision(self, t: float, target: int | None = None) -> Decision:
         post = self.filter.posterior
