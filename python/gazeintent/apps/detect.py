@@ -124,23 +124,12 @@ def main(args: argparse.Namespace) -> int:
     import cv2
     from tqdm import tqdm
 
-    from gazeintent.adapters.detection.models import (
-        DEFAULT_INPUT_SIZE,
-        DEFAULT_MODEL,
-        MODELS,
-        ModelUnavailableError,
-        load_default_detector,
-    )
-    from gazeintent.adapters.detection.yolo import YoloOnnx
+    from gazeintent.adapters.detection.models import ModelUnavailableError, load_detector
     from gazeintent.method.tracking import ObjectTracker, merge_duplicates
 
     kw = dict(score_threshold=args.score, nms_threshold=args.nms, classes=_parse_classes(args.classes), backend=args.backend)
     try:
-        if args.model is None or args.model in MODELS:
-            det = load_default_detector(input_size=args.input_size or DEFAULT_INPUT_SIZE,
-                                        model=args.model or DEFAULT_MODEL, **kw)
-        else:
-            det = YoloOnnx(args.model, kind=args.kind, input_size=args.input_size, **kw)
+        det = load_detector(args.model, input_size=args.input_size, kind=args.kind, **kw)
     except (ModelUnavailableError, FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -728,14 +728,10 @@ def _detector(args: argparse.Namespace, scene: Any) -> DetectFn | None:
     # One onnxruntime thread that does not spin: on 2 cores shared with the frame decoder and
     # the gaze loop it costs less CPU per run than the default pool (docs/benchmarks.md, "Live
     # loop on the real Neon clip"), and the detector's wall time is hidden by the tracker.
-    from gazeintent.adapters.detection.models import DEFAULT_MODEL, MODELS, load_default_detector
+    from gazeintent.adapters.detection.models import load_detector
 
-    if args.detector == "default" or args.detector in MODELS:
-        model = DEFAULT_MODEL if args.detector == "default" else args.detector
-        return load_default_detector(classes=args.classes, model=model, **LIVE_DETECTOR_OPTIONS)
-    from gazeintent.adapters.detection.yolo import YoloOnnx
-
-    return YoloOnnx(Path(args.detector), classes=args.classes, **LIVE_DETECTOR_OPTIONS)
+    return load_detector(None if args.detector == "default" else args.detector, classes=args.classes,
+                         **LIVE_DETECTOR_OPTIONS)
 
 
 #: onnxruntime settings of ``run``'s detector (see :func:`_detector`).

@@ -25,6 +25,7 @@ from gazeintent.adapters.detection.models import (
     default_model_path,
     ensure_default_model,
     load_default_detector,
+    load_detector,
 )
 from gazeintent.adapters.detection.ros_adapters import (
     detections_to_detection2d_array,
@@ -57,6 +58,7 @@ __all__ = [
     "from_yolo_detection_array",
     "letterbox",
     "load_default_detector",
+    "load_detector",
     "nms_class_aware",
     "resolve_class_filter",
 ]

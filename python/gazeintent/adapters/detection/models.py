@@ -49,6 +49,7 @@ __all__ = [
     "check_model",
     "ensure_default_model",
     "load_default_detector",
+    "load_detector",
     "load_or_fetch_default_detector",
 ]
 
@@ -322,6 +323,25 @@ def load_default_detector(
             "first (or set GAZEINTENT_MODEL_DIR)"
         )
     return YoloOnnx(path, classes=classes, **kwargs)  # type: ignore[arg-type]
+
+
+def load_detector(
+    model: str | Path | None = None,
+    classes: Iterable[str | int] | None = None,
+    input_size: int | None = None,
+    kind: str = "auto",
+    **kwargs: object,
+) -> YoloOnnx:
+    """The detector a ``--model``/``--detector`` option names: a name of :data:`MODELS` or None
+    (the default) is the cached model (:func:`load_default_detector`, at ``input_size`` or
+    :data:`DEFAULT_INPUT_SIZE`); anything else is an ONNX file for
+    :class:`~gazeintent.adapters.detection.yolo.YoloOnnx` (with ``kind`` and ``input_size``,
+    None = from the file); ``classes`` keeps only these classes. ``kwargs`` go to ``YoloOnnx``."""
+    if model is None or (isinstance(model, str) and model in MODELS):
+        return load_default_detector(classes, input_size or DEFAULT_INPUT_SIZE, model or DEFAULT_MODEL, **kwargs)
+    from gazeintent.adapters.detection.yolo import YoloOnnx
+
+    return YoloOnnx(Path(model), kind=kind, input_size=input_size, classes=classes, **kwargs)  # type: ignore[arg-type]
 
 
 def load_or_fetch_default_detector(
