@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Detector timing: a converted model (default: the default detector, YOLOv4-tiny) on onnxruntime
-vs OpenCV 5 DNN, at 320 and 416; then the default model against YOLOv3-tiny (the earlier default)
-on onnxruntime, calls interleaved, with the ratio.
+vs OpenCV 5 DNN, at 320 and 416; then the default model against every other model of MODELS (YOLOv3-tiny, the
+earlier default) on onnxruntime, calls interleaved, with the ratio.
 
 Both backends run the same ONNX file in the same process, one after the other, on the same
 images (scikit-image's coffee photo 600×400 and, if ../shared/data is present, a 1600×1200 Neon
@@ -96,17 +96,17 @@ def main() -> int:
     print("\n| input | image | letterbox ms (median) | decode + NMS ms (median, numpy) |")
     print("|---|---|---|---|")
     print("\n".join(side_rows))
-    # The default against the earlier default, same backend (onnxruntime), calls interleaved.
-    other = "yolov3-tiny" if DEFAULT_MODEL != "yolov3-tiny" else "yolov4-tiny"
-    print(f"\n| input | image | {DEFAULT_MODEL} detect() ms (median / min) | {other} detect() ms (median / min) "
-          f"| {DEFAULT_MODEL} / {other} (median) |")
-    print("|---|---|---|---|---|")
-    for size, name in tqdm(jobs, desc="models", leave=False):
-        img = images[name]
-        dets = {m: YoloOnnx(ensure_default_model(size, model=m), backend="onnxruntime") for m in (DEFAULT_MODEL, other)}
-        r = _interleaved_ms({m: (lambda d=d: d.detect(img)) for m, d in dets.items()}, a.repeats)
-        (dm, dn), (om, on) = r[DEFAULT_MODEL], r[other]
-        print(f"| {size} | {name} | {dm:.1f} / {dn:.1f} | {om:.1f} / {on:.1f} | {dm / om:.2f}× |", flush=True)
+    # The default against every other model, same backend (onnxruntime), calls interleaved.
+    for other in (m for m in MODELS if m != DEFAULT_MODEL):
+        print(f"\n| input | image | {DEFAULT_MODEL} detect() ms (median / min) | {other} detect() ms (median / min) "
+              f"| {DEFAULT_MODEL} / {other} (median) |")
+        print("|---|---|---|---|---|")
+        for size, name in tqdm(jobs, desc=f"vs {other}", leave=False):
+            img = images[name]
+            dets = {m: YoloOnnx(ensure_default_model(size, model=m), backend="onnxruntime") for m in (DEFAULT_MODEL, other)}
+            r = _interleaved_ms({m: (lambda d=d: d.detect(img)) for m, d in dets.items()}, a.repeats)
+            (dm, dn), (om, on) = r[DEFAULT_MODEL], r[other]
+            print(f"| {size} | {name} | {dm:.1f} / {dn:.1f} | {om:.1f} / {on:.1f} | {dm / om:.2f}× |", flush=True)
     return 0
 
 
