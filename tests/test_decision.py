@@ -129,6 +129,51 @@ def test_object_disappearing_hands_its_mass_to_nothing_and_a_new_one_can_win():
     assert math.isclose(sum(f.posterior.values()), 1.0, rel_tol=1e-9)
 
 
+def _nested_held_hand(fade: float) -> tuple[list, list]:
+    """The live test's failure, through the real tracker: a phone the detector sees at 6 Hz and a
+    hand whose box lies partly inside it, which the detector stops seeing at 0.5 s (the tracker
+    holds and reports its box). The gaze rests on the hand's part outside the phone from 1.0 to
+    1.2 s, then inside both boxes until 2.4 s. Returns the decisions after 1.2 s and the
+    reported hand unseen times."""
+    from gazeintent.method.tracking import ObjectTracker
+
+    phone = Detection(300.0, 300.0, 500.0, 600.0, "cell phone", 0.9, 67)
+    hand = Detection(420.0, 250.0, 560.0, 560.0, "person", 0.6, 0)
+    tracker = ObjectTracker()
+    model = DecisionModel(CAM, params=replace(DEFAULT_PARAMS, unseen_fade_s=fade))
+    after, unseen = [], []
+    objects: list[Detection] = []
+    for i in range(480):  # 200 Hz gaze, a detector result every 1/6 s, the tracker's prediction between
+        t = i / 200.0
+        new = None
+        if i % 33 == 0:
+            new = objects = tracker.update([phone, hand] if t < 0.5 else [phone], t)
+        elif i % 7 == 0:
+            new = objects = tracker.predict(t)
+        gaze = (480.0, 280.0) if 1.0 <= t < 1.2 else (460.0, 450.0)  # above the phone, in the hand / in both
+        d = model.update(None, new, [GazeSample(t, *gaze, 1.0)])
+        held = [o for o in objects if o.label == "person"]
+        if held:
+            unseen.append((t, held[0].unseen_s))
+        if t >= 1.2:
+            after.append(d.label)
+    return after, unseen
+
+
+def test_a_lost_track_held_inside_a_seen_one_does_not_keep_the_decision():
+    after, unseen = _nested_held_hand(DEFAULT_PARAMS.unseen_fade_s)
+    # the tracker reports the held hand with the time since the detector last saw it
+    assert unseen and unseen[-1][1] > 1.5 and all(u == 0.0 for t, u in unseen if t < 0.5)
+    # the glance at the hand's part outside the phone decides the hand...
+    assert after[0] == "person"
+    # ...but once the gaze lies in both boxes, the box the detector sees wins, and keeps it
+    switch = after.index("cell phone")
+    assert switch < 0.3 * 200 and set(after[switch:]) == {"cell phone"}
+    # without the fading the tie keeps the held hand to the end: the failure this guards against
+    stale, _ = _nested_held_hand(math.inf)
+    assert set(stale) == {"person"}
+
+
 def test_first_objects_start_from_a_uniform_posterior():
     f = GazeFilter()
     assert f.posterior == {None: 1.0}
@@ -208,6 +253,11 @@ def test_params_are_validated():
         DecisionParams(calibrated_tolerance_deg=-0.5)
     with pytest.raises(ValueError):
         DecisionParams(calibration_trust_s=0.0)
+    with pytest.raises(ValueError):
+        DecisionParams(unseen_fade_s=0.0)
+    with pytest.raises(ValueError):
+        DecisionParams(unseen_fade_s=math.nan)
+    assert DecisionParams(unseen_fade_s=math.inf).unseen_fade_s == math.inf
     with pytest.raises(ValueError):
         Evidence(weights=(1.0,), bias=0.0, base_rate=0.5)
 

@@ -47,6 +47,23 @@ def test_a_miss_of_one_second_keeps_the_id_and_the_box_then_expires() -> None:
     assert out2[69] == [] and out2[-1][0].track_id != tid
 
 
+def test_unseen_time_counts_detector_results_that_missed_the_track_not_frames_between_them() -> None:
+    tr = ObjectTracker()
+    tr.update([box(200, 200), box(400, 200, label="book")], 0.0)
+    seen = tr.update([box(200, 200), box(400, 200, label="book")], 0.1)
+    assert [d.unseen_s for d in seen] == [0.0, 0.0]
+    # between detector results nothing is missed yet: the prediction keeps both at 0
+    assert [d.unseen_s for d in tr.predict(0.25)] == [0.0, 0.0]
+    # the next results miss the book: it is reported, held, with the time since it was last matched
+    tr.update([box(201, 200)], 0.3)
+    assert [d.unseen_s for d in tr.predict(0.4)] == pytest.approx([0.0, 0.2])
+    out = tr.update([box(202, 200)], 0.6)
+    assert [(d.label, d.unseen_s) for d in out] == [("cup", 0.0), ("book", pytest.approx(0.5))]
+    # matched again: back to 0
+    out = tr.update([box(203, 200), box(400, 200, label="book")], 0.7)
+    assert [d.unseen_s for d in out] == [0.0, 0.0]
+
+
 def test_a_slow_detector_does_not_end_tracks_by_being_slow() -> None:
     # One detector result every 1.5 s (a loaded machine), the object missed by two of them: the
     # track lives on, since only min_misses (3) results in a row that miss it can end it.

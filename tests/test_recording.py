@@ -38,7 +38,8 @@ def _session() -> list:
         if i % 7 == 0:
             img = card_image(64, 48, i)
             items.append(Frame(t, i // 7, img))
-            items.append(Detections(t, i // 7, (Detection(1.5, 2.5, 30.0, 40.0, "cup", 0.9, 41, 7),
+            # the cup a lost track for a while: its unseen time is recorded too
+            items.append(Detections(t, i // 7, (Detection(1.5, 2.5, 30.0, 40.0, "cup", 0.9, 41, 7, 0.05 * (i % 5)),
                                                Detection(0, 0, 5, 5, "book", 0.4, 73, None))))
         if i % 3 == 0:
             target = 7 if i % 2 else None
@@ -81,6 +82,31 @@ def test_round_trip(tmp_path: Path, video: str) -> None:
     # times and indices without decoding
     assert [(i.timestamp, i.index) for i in BagReader(bag, decode=False) if isinstance(i, Frame)] == \
         [(i.timestamp, i.index) for i in items if isinstance(i, Frame)]
+
+
+def test_bag_written_before_detections_had_unseen_s_still_reads(tmp_path: Path) -> None:
+    """Bags from before gazeintent_msgs/Detection gained ``unseen_s`` (appended) carry the older
+    definition; the reader decodes with the bag's own definitions and reports 0 s unseen."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from gazeintent.adapters.ros_messages import DEFAULT_DISTRO, MESSAGE_DEFINITIONS
+
+    old = get_typestore(Stores[DEFAULT_DISTRO])
+    for name, text in MESSAGE_DEFINITIONS.items():
+        if name == "gazeintent_msgs/msg/Detection":
+            assert "unseen_s" in text
+            text = "\n".join(line for line in text.splitlines() if not line.startswith("float64 unseen_s"))
+        old.register(get_types_from_msg(text, name))
+    topic, msgtype = TOPICS["detections"]
+    det = old.types["gazeintent_msgs/msg/Detection"](x0=1.0, y0=2.0, x1=30.0, y1=40.0, label="cup", score=0.9,
+                                                      class_id=41, track_id=7)
+    msg = old.types[msgtype](timestamp=5.0, frame_index=2, detections=[det])
+    bag = tmp_path / "old"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection(topic, msgtype, typestore=old)
+        w.write(conn, 1, old.serialize_cdr(msg, msgtype))
+    assert list(replay_bag(bag)) == [Detections(5.0, 2, (Detection(1.0, 2.0, 30.0, 40.0, "cup", 0.9, 41, 7),))]
 
 
 @pytest.mark.parametrize("video", ["h264", "jpeg"])

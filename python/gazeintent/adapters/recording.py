@@ -306,7 +306,8 @@ class BagWriter:
             self._boxes = item.detections
             det_t = s["gazeintent_msgs/msg/Detection"]
             dets = [det_t(x0=d.x0, y0=d.y0, x1=d.x1, y1=d.y1, label=d.label, score=float(d.score),
-                          class_id=int(d.class_id), track_id=-1 if d.track_id is None else int(d.track_id))
+                          class_id=int(d.class_id), track_id=-1 if d.track_id is None else int(d.track_id),
+                          unseen_s=float(d.unseen_s))
                     for d in item.detections]
             self._put("detections", s[TOPICS["detections"][1]](timestamp=float(item.timestamp),
                                                                frame_index=int(item.frame_index), detections=dets))
@@ -540,18 +541,20 @@ class BagReader:
         return Frame(ts, index, image)
 
     def __iter__(self) -> Iterator[BagItem]:
-        from rosbags.rosbag2 import Reader
+        # AnyReader deserialises with the definitions the bag itself carries, so a bag written
+        # before a message gained a field (gazeintent_msgs/Detection's unseen_s) still reads.
+        from rosbags.highlevel import AnyReader
 
         pending_index: tuple[float, int] | None = None
         decoder: H264Decoder | None = None
-        with Reader(self.path) as r:
+        with AnyReader([self.path], default_typestore=self._store) as r:
             for conn, _, raw in r.messages():
                 key = _BY_TOPIC.get(conn.topic)
                 if key is None or key == "annotations":
                     continue  # a topic someone else added to the bag, or derived data
                 if key in ("frame", "video") and not self.frames:
                     continue
-                m: Any = self._store.deserialize_cdr(raw, conn.msgtype)  # fields by the msgtype read
+                m: Any = r.deserialize(raw, conn.msgtype)
                 if key == "gaze":
                     yield GazeSample(m.timestamp, m.x, m.y, m.confidence)
                 elif key == "eye":
@@ -584,7 +587,8 @@ class BagReader:
                 elif key == "detections":
                     yield Detections(m.timestamp, m.frame_index, tuple(
                         Detection(d.x0, d.y0, d.x1, d.y1, d.label, d.score, d.class_id,
-                                  None if d.track_id < 0 else d.track_id) for d in m.detections))
+                                  None if d.track_id < 0 else d.track_id, getattr(d, "unseen_s", 0.0))
+                        for d in m.detections))
                 elif key == "decision":
                     yield Decision(m.timestamp, m.target if m.has_target else None,
                                    {int(i): float(v) for i, v in zip(m.track_ids, m.distances)},

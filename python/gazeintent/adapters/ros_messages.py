@@ -111,6 +111,7 @@ string label
 float64 score
 int32 class_id
 int64 track_id     # -1: not tracked
+float64 unseen_s   # s since the tracker last matched a detector box to it (0: seen in the latest result)
 """,
     "gazeintent_msgs/msg/DetectionArray": """\
 float64 timestamp

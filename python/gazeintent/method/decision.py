@@ -53,6 +53,11 @@ Evidence (calibrated on labelled data)
     so the per-sample ratio is tempered: ``log p(s) += evidence_rate · dt · clip(log LR, ±llr_cap)``
     — ``evidence_rate`` (1/s) is how many independent observations one second of gaze is worth.
 
+    A box the detector has stopped seeing (the tracker holds a lost track where it was last
+    seen; :attr:`~gazeintent.method.types.Detection.unseen_s`) is evidence only with probability
+    ``q = exp(−unseen_s / unseen_fade_s)``: its likelihood ratio becomes ``q · LR + (1 − q)``,
+    so of two boxes that both contain the gaze, the one the detector still sees wins the tie.
+
 Implicit recalibration (optional, ``recalibrate_s > 0``)
     while the posterior is confident (≥ ``recal_confidence``) in one object, the offset
     between the smoothed gaze and the nearest point of that object's box shrunk by
@@ -182,6 +187,21 @@ class DecisionParams:
     calibration_trust_s:
         s. Confident time after which the learnt offset is trusted to 1 − 1/e: a few fixations
         on one object. Fitted on {1, 3}: 3 s.
+    unseen_fade_s:
+        s. How fast the evidence of a box the detector has stopped seeing fades. The tracker
+        holds a lost track's box where it was last seen, for up to 2 s
+        (:class:`~gazeintent.method.tracking.TrackerConfig`), while the head — and with it the
+        scene camera — moves: the longer the detector has missed an object
+        (:attr:`~gazeintent.method.types.Detection.unseen_s`), the likelier its held box is
+        no longer where the object is. The box's likelihood ratio ``LR`` becomes the mixture
+        ``q · LR + (1 − q)`` with ``q = exp(−unseen_s / unseen_fade_s)``: a held box still
+        counts, but a box the detector sees wins a tie against it. Without it, a lost track
+        nested in a seen one (the hand holding the phone, in the live test on the Neon clip)
+        kept the decision while the gaze lay in both boxes. 1 s: the longest miss of an object
+        in view measured on the Neon clip (1.03 s) leaves a third of the evidence. Set by that
+        reasoning, not fitted: the offline clips hardly hold lost tracks (the detector runs on
+        every frame there), and their scores move by ≤ 0.02 between 0.25 s and no fading
+        (docs/evaluation.md). inf: no fading.
     """
 
     switch_rate: float = 3.0
@@ -200,6 +220,7 @@ class DecisionParams:
     hysteresis_nats: float = 0.0
     calibrated_tolerance_deg: float = 0.0
     calibration_trust_s: float = 3.0
+    unseen_fade_s: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("switch_rate", "evidence_rate", "llr_cap", "smooth_s", "emd_cap", "angle_cap", "max_dt",
@@ -211,6 +232,8 @@ class DecisionParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be ≥ 0, got {v!r}")
+        if not self.unseen_fade_s > 0.0:  # inf allowed: held boxes never fade
+            raise ValueError(f"unseen_fade_s must be > 0 (inf: no fading), got {self.unseen_fade_s!r}")
         if not 0.0 < self.recal_confidence <= 1.0:
             raise ValueError(f"recal_confidence must lie in (0, 1], got {self.recal_confidence!r}")
         if not 0.0 <= self.recal_margin < 1.0:
@@ -284,13 +307,15 @@ def nominal_camera(width: int, height: int) -> CameraIntrinsics:
 
 @dataclass(frozen=True, slots=True)
 class Geometry:
-    """The objects in force for the filter: ids, labels, boxes (x0, y0, x1, y1) in pixels and the
-    local scale (degrees per pixel, x and y) at each box's centre."""
+    """The objects in force for the filter: ids, labels, boxes (x0, y0, x1, y1) in pixels, the
+    local scale (degrees per pixel, x and y) at each box's centre and each box's
+    :attr:`~gazeintent.method.types.Detection.unseen_s` (empty: all 0)."""
 
     ids: tuple[int, ...]
     labels: tuple[str, ...]
     boxes: tuple[tuple[float, float, float, float], ...]
     scale: tuple[tuple[float, float], ...]
+    unseen: tuple[float, ...] = ()
 
 
 @functools.lru_cache(maxsize=16)
@@ -334,8 +359,10 @@ def box_geometry(detections: Sequence[Detection], ids: Sequence[int], camera: Ca
     for d in detections:
         cx, cy = d.center
         scale.append((_interp(kx, cx / dx, cy / dy), _interp(ky, cx / dx, cy / dy)))
+    unseen = tuple(d.unseen_s for d in detections)
     return Geometry(tuple(int(i) for i in ids), tuple(d.label for d in detections),
-                    tuple((d.x0, d.y0, d.x1, d.y1) for d in detections), tuple(scale))
+                    tuple((d.x0, d.y0, d.x1, d.y1) for d in detections), tuple(scale),
+                    unseen if any(unseen) else ())
 
 
 @dataclass(frozen=True, slots=True)
@@ -478,7 +505,15 @@ class GazeFilter:
             for k, r in zip(s.geometry.ids, rows):
                 llr = w0 * r[0] + w1 * r[1] + w2 * r[2] + w3 * r[3] + off
                 llr = cap if llr > cap else (-cap if llr < -cap else llr)
-                logs[k] = weight * llr
+                logs[k] = llr
+            fade = p.unseen_fade_s
+            if s.geometry.unseen and fade < math.inf:
+                for k, u in zip(s.geometry.ids, s.geometry.unseen):
+                    if u > 0.0:
+                        q = math.exp(-u / fade)
+                        logs[k] = math.log(q * math.exp(logs[k]) + (1.0 - q))
+            for k in logs:
+                logs[k] *= weight
             self.last_cues = dict(zip(s.geometry.ids, rows))
             top = max(logs.values())
             total = 0.0

@@ -24,7 +24,9 @@ calls the same box "train" or "person". A greedy IoU tracker gave that phone ten
   measured on the Neon clip), and in any case until ``min_misses`` detector results in a row
   have missed them: a detector slowed down by a busy machine (one result a second) must not end
   tracks by being slow. While lost, a track's box is held where the filter last put it and is
-  still reported (the person may well keep looking at an object the detector misses).
+  still reported (the person may well keep looking at an object the detector misses), with
+  ``unseen_s``: the time from its last matched box to the latest detector result (the decision
+  model lets a held box's evidence fade with it).
 * **a label by vote**: each matched box adds its score to its class's tally; the track's label
   is the class with the largest tally, so one misclassified frame neither opens a track nor
   renames it.
@@ -155,11 +157,15 @@ class Track:
         cx, cy, w, h = (float(v) for v in self.state)
         return (cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2)
 
-    def detection(self) -> Detection:
-        """The track as a :class:`Detection` carrying its id and voted label."""
+    def detection(self, last_result: float | None = None) -> Detection:
+        """The track as a :class:`Detection` carrying its id and voted label; ``unseen_s`` is how
+        long before ``last_result`` (the time of the tracker's latest detector result; None: now)
+        the track was last matched: 0 for a track the latest result saw."""
         label = self.label
+        ref = self.t if last_result is None else last_result
         return Detection(*self.box(), label=label, score=self.score,
-                         class_id=self.class_ids.get(label, -1), track_id=self.track_id)
+                         class_id=self.class_ids.get(label, -1), track_id=self.track_id,
+                         unseen_s=max(ref - self.last_seen, 0.0))
 
 
 def _state(d: Detection) -> np.ndarray:
@@ -193,12 +199,14 @@ class ObjectTracker:
         self._tentative: list[Track] = []
         self._next_id = 1
         self._t: float | None = None
+        self._result_t: float | None = None  # time of the latest detector result (update)
 
     def reset(self) -> None:
         """Forget every track (ids keep increasing)."""
         self.tracks.clear()
         self._tentative.clear()
         self._t = None
+        self._result_t = None
 
     @property
     def ids_issued(self) -> int:
@@ -273,6 +281,7 @@ class ObjectTracker:
         """
         cfg = self.config
         t = self._time(timestamp)
+        self._result_t = t
         for tr in self.tracks + self._tentative:
             self._advance(tr, t)
         dets = [d for d in detections if d.area > 0]
@@ -318,4 +327,4 @@ class ObjectTracker:
         return t - track.last_seen <= self.config.max_lost or track.misses < self.config.min_misses
 
     def _objects(self) -> list[Detection]:
-        return [tr.detection() for tr in sorted(self.tracks, key=lambda tr: tr.track_id)]
+        return [tr.detection(self._result_t) for tr in sorted(self.tracks, key=lambda tr: tr.track_id)]

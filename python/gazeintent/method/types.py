@@ -28,7 +28,9 @@ class Detection:
     """One detected object: an axis-aligned box in frame pixels plus its class.
 
     ``track_id`` is set by the tracker (``gazeintent.method.tracking``) and stays the same
-    for one physical object across frames; caches and decisions refer to it.
+    for one physical object across frames; caches and decisions refer to it. ``unseen_s``, also
+    the tracker's: seconds since a detector box last matched the object (0 for a box the
+    detector has just reported; a lost track is held, and reported, where it was last seen).
     """
 
     x0: float
@@ -39,12 +41,15 @@ class Detection:
     score: float = 1.0
     class_id: int = -1
     track_id: int | None = None
+    unseen_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("x0", "y0", "x1", "y1", "score"):
             v = getattr(self, name)
             if not math.isfinite(v):
                 raise ValueError(f"Detection.{name} must be finite, got {v!r}")
+        if not (math.isfinite(self.unseen_s) and self.unseen_s >= 0.0):
+            raise ValueError(f"Detection.unseen_s must be a finite number of seconds ≥ 0, got {self.unseen_s!r}")
 
     @property
     def width(self) -> float:
