@@ -77,6 +77,9 @@ def test_overlay_contents() -> None:
     ov4 = build_overlay((640, 480), (Detection(1, 1, 50, 50, "x"),), Decision(1.0, None, {}, "emd"),
                         [GazeSample(1.0, math.nan, math.nan, 1.0)], "open")
     assert "#? x d=-" in [lb.text for lb in ov4.labels] and not ov4.circles
+    # a box the tracker holds while the detector misses it says for how long
+    held = build_overlay((640, 480), (Detection(1, 1, 50, 50, "cup", 0.9, 41, 3, 0.83),), None, [], None)
+    assert "#3 cup d=- unseen 0.8s" in [lb.text for lb in held.labels]
     assert "looks at: nothing" in [lb.text for lb in ov4.labels]
 
 

@@ -11,7 +11,9 @@ What is drawn:
 * the current gaze point (red ring; grey when its confidence is below ``min_confidence``, i.e.
   the sample is not used by the method) and its trail over the last ``trail_s`` seconds (yellow);
 * every box with ``#track label d=…`` — ``d`` is the decision's ``distances[track_id]`` (EMD, KL,
-  … as named by ``Decision.method``); the decision's target is drawn thick and green;
+  … as named by ``Decision.method``) — and, for a box the tracker holds while the detector misses
+  the object, ``unseen 0.8s`` (:attr:`~gazeintent.method.types.Detection.unseen_s`); the
+  decision's target is drawn thick and green;
 * the gesture state (``open`` / ``closed`` / ``reopening`` / ``too_long``) top left;
 * a banner for each selection during ``banner_s`` seconds after it;
 * a small legend (bottom left) and an optional caption (bottom right, e.g. time and frame).
@@ -160,7 +162,8 @@ def build_overlay(
         lines.append(Polyline(corners, color, lw * (2.0 if is_target else 1.0), closed=True))
         tid = "#?" if d.track_id is None else f"#{d.track_id}"
         dist = distances.get(d.track_id) if d.track_id is not None else None
-        text = f"{tid} {d.label} d={_fmt_distance(dist)}" + (" TARGET" if is_target else "")
+        text = (f"{tid} {d.label} d={_fmt_distance(dist)}" + (f" unseen {d.unseen_s:.1f}s" if d.unseen_s > 0 else "")
+                + (" TARGET" if is_target else ""))
         # above the box, or inside its top edge when the box touches the top of the frame
         y = d.y0 - 0.6 * text_px if d.y0 > 2 * text_px else d.y0 + 1.6 * text_px
         labels.append(Label(max(0.0, d.x0), y, text, text_px, color, COLORS["text_bg"]))
