@@ -153,3 +153,15 @@ def test_real_clip_through_the_live_loop_selects_the_phone_once_and_nothing_on_t
     # the robot got exactly that one request, labelled as the user saw it
     assert [(p.label, p.status.value) for p in loop.picks] == [("cell phone", "dry_run")], report
     assert len(phone_ids) == 1, report
+    # `gazeintent replay --rerun` of the bag, with the method the bag names (the decision model),
+    # reproduces what the robot got: the recorded boxes carry how long each had gone unseen
+    from gazeintent.adapters.recording import rerun
+    from gazeintent.apps.live import run_classifier
+    from gazeintent.apps.replay import rerun_method
+    from gazeintent.method.gesture import GestureConfirmer
+
+    method = rerun_method(items)
+    res = rerun(replay_bag(bag), run_classifier(method), GestureConfirmer(GestureConfig(on_backwards="skip")))
+    assert method == "model" and res.recorded_decisions == decisions
+    assert res.agreement > 0.98, (res.agreement, res.missing_frames)
+    assert [s.label for s in res.selections] == ["cell phone"], [s.label for s in res.selections]

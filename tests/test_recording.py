@@ -223,6 +223,35 @@ def test_replay_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "no world" in capsys.readouterr().out and not (tmp_path / "x.mp4").exists()
 
 
+def test_rerun_uses_the_method_the_bag_names(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import argparse
+
+    from gazeintent.apps.replay import rerun_method
+
+    items = _session()  # its decisions were made by "emd"
+    assert rerun_method(items) == "emd" and rerun_method(items, "kl") == "kl"
+    model_made = [_with_method(it, "model") for it in items]
+    assert rerun_method(model_made) == "model"
+    assert rerun_method([it for it in items if not isinstance(it, Decision)]) == "default"
+    bag = tmp_path / "m"
+    with BagWriter(bag) as w:
+        for it in model_made:
+            w.write(it)
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert replay_main(parser.parse_args([str(bag), "--rerun"])) == 0
+    assert "re-run (model):" in capsys.readouterr().out
+    assert replay_main(parser.parse_args([str(bag), "--rerun", "--method", "emd", "--measure", "kl"])) == 0
+    assert "re-run (kl):" in capsys.readouterr().out
+
+
+def _with_method(item: object, method: str) -> object:
+    """``item`` with its decision's method renamed (other items unchanged)."""
+    import dataclasses
+
+    return dataclasses.replace(item, method=method) if isinstance(item, Decision) else item
+
+
 # -- H.264 frames --------------------------------------------------------------------------
 
 def _nal_types(data: bytes) -> list[int]:

@@ -24,16 +24,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="save a timeline plot (gaze x/y, blinks, decisions, selections)")
     parser.add_argument("--rerun", action="store_true",
                         help="recompute decisions and selections from the recorded frames, boxes and gaze "
-                             "(GazeEMD + gesture) and compare them with the recorded ones")
+                             "(the classifier of --method + the gesture) and compare them with the recorded ones")
     parser.add_argument("--video", type=Path, default=None, metavar="MP4",
                         help="write the recorded frames with the recorded gaze (and 0.5 s trail), boxes (those "
                              "detected on each frame), decisions, selections and the gesture state (recomputed "
                              "with --gesture) drawn on them as an H.264 MP4")
+    from gazeintent.method.classifiers import METHODS
+
+    parser.add_argument("--method", default="recorded", choices=("recorded", "default", *METHODS),
+                        help="classifier of --rerun: recorded (the default: the method named in the bag's decisions, "
+                             "'model' for a default 'gazeintent run'), default (gazeintent.default_classifier) or any "
+                             "name of gazeintent.method.classifiers.METHODS. Without the world camera's intrinsics "
+                             "the methods working in degrees take a nominal pinhole of the frame size, as 'run' does "
+                             "for a Pupil Capture source")
     parser.add_argument("--measure", default="emd", choices=("emd", "kl", "bhattacharyya"),
-                        help="distance used by --rerun (default emd)")
+                        help="GazeEMD's distance with --method emd (default emd)")
     parser.add_argument("--gesture", default="confidence", choices=("confidence", "blinks", "aperture"),
                         help="closed-eye evidence used by --rerun and for the gesture state of --video "
                              "(default confidence)")
+
+
+def rerun_method(items: list[BagItem], method: str = "recorded") -> str:
+    """The classifier name (for :func:`gazeintent.apps.live.run_classifier`) a re-run of ``items``
+    uses: ``method`` itself, or for "recorded" the method named by the bag's first decision
+    (``default`` when the bag holds none)."""
+    if method != "recorded":
+        return method
+    recorded = next((it.method for it in items if isinstance(it, Decision)), None)
+    return recorded or "default"
 
 
 def _summary(items: list[BagItem]) -> dict[str, Any]:
@@ -162,16 +180,18 @@ def main(args: argparse.Namespace) -> int:
             return 1
         console.print(f"annotated video ({n} frames) written to {args.video}")
     if getattr(args, "rerun", False):
+        from gazeintent.apps.live import run_classifier
         from gazeintent.method.gesture import GestureConfig, GestureConfirmer
-        from gazeintent.method.intent import GazeEMD
 
+        method = rerun_method(items, getattr(args, "method", "recorded"))
         try:
-            res = rerun(iter(reader), GazeEMD(measure=args.measure),
+            res = rerun(iter(reader), run_classifier(method, args.measure),
                         GestureConfirmer(GestureConfig(source=args.gesture, on_backwards="skip")))
         except (RuntimeError, ValueError) as e:
             console.print(f"[red]cannot re-run: {escape(str(e))}[/red]")
             return 1
-        console.print(f"re-run ({args.measure}): {len(res.decisions)} decisions, "
+        shown = args.measure if method == "emd" else method
+        console.print(f"re-run ({shown}): {len(res.decisions)} decisions, "
                       f"agreement with the recorded ones {res.agreement:.1%}; "
                       f"selections recorded {[s.label for s in res.recorded_selections]}, "
                       f"re-run {[s.label for s in res.selections]}")
