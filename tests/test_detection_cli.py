@@ -71,3 +71,34 @@ def test_fetch_model_print_path(capsys: pytest.CaptureFixture[str]) -> None:
         pytest.skip("run 'gazeintent fetch-model'")
     assert main(["fetch-model", "--print-path"]) == 0
     assert capsys.readouterr().out.strip() == str(default_model_path())
+
+
+def test_detect_track_says_how_long_a_held_object_went_unseen(coffee_png: Path, tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    try:
+        ensure_default_model(320, download=False)
+    except ModelUnavailableError as exc:
+        pytest.skip(str(exc))
+    from gazeintent.adapters.detection.models import load_detector
+
+    img = cv2.imread(str(coffee_png))
+    (cup,) = load_detector(None, input_size=320, classes=["cup"]).detect(img)
+    hidden = img.copy()
+    hidden[int(cup.y0):int(cup.y1), int(cup.x0):int(cup.x1)] = 128  # the detector misses it on these frames
+    video = tmp_path / "cup.mp4"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (img.shape[1], img.shape[0]))
+    for f in [img] * 4 + [hidden] * 2 + [img] * 2:
+        w.write(f)
+    w.release()
+    out_csv = tmp_path / "t.csv"
+    assert main(["detect", str(video), "--input-size", "320", "--classes", "cup", "--track", "--csv", str(out_csv)]) == 0
+    rows = {int(r["frame"]): r for r in csv.DictReader(out_csv.open())}
+    # one track, shown from the frame that confirms it, held through the two frames without a box:
+    # unseen for one and two frame periods of the video's 10 fps, then seen again
+    assert {r["track_id"] for r in rows.values()} == {"1"}
+    assert sorted(rows) == [1, 2, 3, 4, 5, 6, 7]
+    assert [float(rows[i]["unseen_s"]) for i in sorted(rows)] == pytest.approx([0, 0, 0, 0.1, 0.2, 0, 0])
+    assert "#1 unseen 0.20s" in capsys.readouterr().out
+    # without --track there is no tracker, and no unseen time to report
+    assert main(["detect", str(coffee_png), "--input-size", "320", "--classes", "cup", "--csv", str(out_csv)]) == 0
+    assert [r["unseen_s"] for r in csv.DictReader(out_csv.open())] == [""]

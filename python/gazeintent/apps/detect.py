@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -84,11 +85,24 @@ def _frame_count(path: Path) -> int | None:
     return n if n > 0 else None
 
 
+def _frame_rate(path: Path) -> float | None:
+    """The video's frames per second (None for images and for videos that do not say)."""
+    import cv2
+
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        return None
+    cap = cv2.VideoCapture(str(path))
+    fps = float(cap.get(cv2.CAP_PROP_FPS))
+    cap.release()
+    return fps if math.isfinite(fps) and fps > 0 else None
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``gazeintent detect``."""
     parser.description = (
         "Run the YOLO detector on image or video files. Prints one line per detection; --draw writes annotated "
-        "images, --csv a table (file, frame, label, class_id, score, x0, y0, x1, y1, track_id). Uses the default "
+        "images, --csv a table (file, frame, label, class_id, score, x0, y0, x1, y1, track_id, unseen_s: with --track, the "
+        "seconds since the tracker last matched a box to a held object, by the video's frame rate). Uses the default "
         "model (run 'gazeintent fetch-model' once) unless --model is given."
     )
     parser.add_argument("inputs", nargs="+", type=existing_file, help="image files (png/jpg/…) or videos (mp4/avi/…)")
@@ -139,27 +153,30 @@ def main(args: argparse.Namespace) -> int:
         args.csv.parent.mkdir(parents=True, exist_ok=True)
         csv_file = args.csv.open("w", newline="")
         writer = csv.writer(csv_file)
-        writer.writerow(["file", "frame", "label", "class_id", "score", "x0", "y0", "x1", "y1", "track_id"])
+        writer.writerow(["file", "frame", "label", "class_id", "score", "x0", "y0", "x1", "y1", "track_id", "unseen_s"])
     if args.draw is not None:
         args.draw.mkdir(parents=True, exist_ok=True)
     try:
         for path in args.inputs:
             tracker = ObjectTracker() if args.track else None
+            fps = _frame_rate(path)
             found = 0
             try:
                 frames = iter_frames(path)
                 for i, frame in tqdm(frames, total=_frame_count(path), desc=path.name, unit="frame", disable=None, leave=False):
                     dets = det.detect(frame)
                     if tracker is not None:  # as the pipeline does: nested duplicates merged, then tracked
-                        dets = tracker.update(merge_duplicates(dets))
+                        dets = tracker.update(merge_duplicates(dets), None if fps is None else i / fps)
                     found += len(dets)
                     for d in dets:
                         tid = "" if d.track_id is None else d.track_id
+                        unseen = "" if tracker is None else f"{d.unseen_s:.3f}"
                         tqdm.write(f"{path}:{i} {d.label} {d.score:.3f} [{d.x0:.0f},{d.y0:.0f},{d.x1:.0f},{d.y1:.0f}]"
-                                   + (f" #{tid}" if tid != "" else ""))
+                                   + (f" #{tid}" if tid != "" else "")
+                                   + (f" unseen {d.unseen_s:.2f}s" if d.unseen_s > 0 else ""))
                         if writer is not None:
                             writer.writerow([str(path), i, d.label, d.class_id, f"{d.score:.4f}", f"{d.x0:.1f}", f"{d.y0:.1f}",
-                                             f"{d.x1:.1f}", f"{d.y1:.1f}", tid])
+                                             f"{d.x1:.1f}", f"{d.y1:.1f}", tid, unseen])
                     if args.draw is not None:
                         name = f"{path.stem}_{i:05d}.jpg" if path.suffix.lower() in VIDEO_SUFFIXES else f"{path.stem}.jpg"
                         cv2.imwrite(str(args.draw / name), draw_detections(frame, dets))
