@@ -285,7 +285,8 @@ class Evidence:
 # docs/evaluation.md. Units: weights per degree (angle cues) and per box diagonal (EMD); bias in nats.
 # The fit bounds every weight at ≤ 0 (fit_evidence) and set two of them to exactly 0: the smoothed
 # angle adds nothing beyond its excess over the (narrowing) tolerance, and the EMD nothing
-# beyond the angles (docs/evaluation.md, "What the cues contribute").
+# beyond the angles (docs/evaluation.md, "What the cues contribute"). Fitted before held boxes
+# faded (unseen_fade_s); refitting with the fade moves the weights by < 0.005 and was not adopted.
 DEFAULT_EVIDENCE = Evidence(
     weights=(-1.7558150922393119, 0.0, -0.8546107167350672, 0.0),
     bias=3.0857900157951255,
