@@ -314,16 +314,18 @@ def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = 
     sim = [r for r in runs if r.kind == "sim"]
     narrowing = list(itertools.product(grid.get("calibrated_tolerance_deg", [DEFAULT_PARAMS.calibrated_tolerance_deg]),
                                        grid.get("calibration_trust_s", [DEFAULT_PARAMS.calibration_trust_s])))
-    candidates = [(tol, rc, ct, cs) for tol, rc in itertools.product(grid["tolerance_deg"], grid.get("recalibrate_s", [0.0]))
+    candidates = [(tol, st, rc, ct, cs)
+                  for tol, st, rc in itertools.product(grid["tolerance_deg"], grid.get("sample_tolerance_deg", [0.0]),
+                                                       grid.get("recalibrate_s", [0.0]))
                   # without recalibration the trust never grows: one narrowing candidate is enough
                   for ct, cs in (narrowing if rc > 0.0 else narrowing[:1])]
-    firsts: dict[float, Evidence] = {}
-    for tol, rc, ct, cs in candidates:
-        base = replace(DEFAULT_PARAMS, tolerance_deg=tol, recalibrate_s=rc, calibrated_tolerance_deg=ct, calibration_trust_s=cs,
-                       **SECOND_PASS_RATES)
-        if tol not in firsts:
-            firsts[tol] = first_pass(runs, base, source, use)
-        ev = fit_two_pass(runs, base, source, use, first=firsts[tol])
+    firsts: dict[tuple[float, float], Evidence] = {}
+    for tol, st, rc, ct, cs in candidates:
+        base = replace(DEFAULT_PARAMS, tolerance_deg=tol, sample_tolerance_deg=st, recalibrate_s=rc,
+                       calibrated_tolerance_deg=ct, calibration_trust_s=cs, **SECOND_PASS_RATES)
+        if (tol, st) not in firsts:
+            firsts[tol, st] = first_pass(runs, base, source, use)
+        ev = fit_two_pass(runs, base, source, use, first=firsts[tol, st])
         for sr, er, hy in itertools.product(grid["switch_rate"], grid["evidence_rate"], grid.get("hysteresis_nats", [0.0])):
             params = replace(base, switch_rate=sr, evidence_rate=er, hysteresis_nats=hy)
             rk = [score(r, model_pred(r, params, ev)) for r in real]
@@ -340,7 +342,8 @@ def fit(runs: list[Run], grid: dict[str, list[float]], source: str, log: bool = 
             sim_part = float(np.mean(ks)) if ks else None
             parts = [x for x in (real_part, sim_part) if x is not None]
             obj = float(np.mean(parts)) - 0.1 * max(flips - 1.0, 0.0)
-            info = {"tolerance_deg": tol, "switch_rate": sr, "evidence_rate": er, "recalibrate_s": rc, "hysteresis_nats": hy,
+            info = {"tolerance_deg": tol, "sample_tolerance_deg": st, "switch_rate": sr, "evidence_rate": er,
+                    "recalibrate_s": rc, "hysteresis_nats": hy,
                     "calibrated_tolerance_deg": ct, "calibration_trust_s": cs,
                     "objective": obj,
                     "real_mean_kappa": float(np.mean(kr)) if kr else None, "real_min_kappa": float(np.min(kr)) if kr else None,
@@ -516,10 +519,12 @@ def main() -> int:
     # Switch rate 0.3/s and evidence rate 10/s were never chosen by any fold in earlier runs
     # (training data only); the recalibration's rate and the output hysteresis joined the grid.
     # Hysteresis left the grid (only one fold chose it, and it cost kappa on the held-out clip);
-    # the narrowing tolerance (calibrated_tolerance_deg, calibration_trust_s) joined it.
+    # the narrowing tolerance (calibrated_tolerance_deg, calibration_trust_s) joined it, and on
+    # 2026-12-22 the sample angle's own tolerance (searched as {0, 1, 2} and {2, 3, 4} in two runs).
     grid = {"tolerance_deg": [2.0, 3.0, 4.0], "switch_rate": [1.0, 3.0], "evidence_rate": [20.0, 40.0, 80.0],
             "recalibrate_s": [0.0, 0.5, 2.0], "hysteresis_nats": [0.0],
-            "calibrated_tolerance_deg": [0.0, 1.0], "calibration_trust_s": [1.0, 3.0]}
+            "calibrated_tolerance_deg": [0.0, 1.0], "calibration_trust_s": [1.0, 3.0],
+            "sample_tolerance_deg": [0.0, 1.0, 2.0, 3.0, 4.0]}
     if args.grid:
         grid = {**grid, **json.loads(args.grid)}
     srcs = args.sources.split(",")

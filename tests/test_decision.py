@@ -77,7 +77,7 @@ def test_hysteresis_holds_the_decision_until_a_challenger_leads_clearly():
     flips = {}
     for h in (0.0, 3.0):
         f = GazeFilter(replace(DEFAULT_PARAMS, hysteresis_nats=h, recalibrate_s=0.0, tolerance_deg=2.0,
-                               evidence_rate=20.0, switch_rate=3.0), ev)
+                               sample_tolerance_deg=0.0, evidence_rate=20.0, switch_rate=3.0), ev)
         dec = [f.step(s) for s in _steps(geom, [_centre(left)] * 100 + wobble)]
         flips[h] = sum(1 for a, b in itertools.pairwise(dec[100:]) if a != b)
         look = [f.step(s) for s in _steps(geom, [_centre(right)] * 100, t0=2.0)]
@@ -150,7 +150,7 @@ def _nested_held_hand(fade: float) -> tuple[list, list]:
             new = objects = tracker.update([phone, hand] if t < 0.5 else [phone], t)
         elif i % 7 == 0:
             new = objects = tracker.predict(t)
-        gaze = (480.0, 280.0) if 1.0 <= t < 1.2 else (460.0, 450.0)  # above the phone, in the hand / in both
+        gaze = (550.0, 255.0) if 1.0 <= t < 1.2 else (460.0, 450.0)  # ≈ 4° beside the phone, in the hand / in both
         d = model.update(None, new, [GazeSample(t, *gaze, 1.0)])
         held = [o for o in objects if o.label == "person"]
         if held:
@@ -202,6 +202,25 @@ def test_recalibration_learns_a_constant_offset():
     assert f0.offset_px == (0.0, 0.0)
 
 
+def test_a_look_at_part_of_a_large_object_teaches_no_large_offset():
+    # A box 24° tall (the Neon clip's phone) and a gaze resting 3° inside its top edge: a person
+    # looking at its upper part, not a calibration error. Half the half-size as the margin pulls
+    # that gaze 3° down; bounded at 2° inside the edge, it is already where it should be.
+    tall = Detection(500.0, 100.0, 660.0, 420.0, "cell phone", track_id=1)
+    geom = box_geometry([tall], [1], CAM)
+    ky = geom.scale[0][1]
+    gaze = (tall.center[0], tall.y0 + 3.0 / ky)
+    offsets = {}
+    for bound in (math.inf, 2.0):
+        f = GazeFilter(replace(DEFAULT_PARAMS, recal_margin_max_deg=bound))
+        for s in _steps(geom, [gaze] * 600):
+            f.step(s)
+        assert f.posterior[1] > 0.95
+        offsets[bound] = f.offset_deg[1]
+    assert offsets[math.inf] < -2.0  # unbounded: the gaze reads "too high" by about 3°
+    assert abs(offsets[2.0]) < 0.1
+
+
 def test_confident_time_narrows_the_tolerance_so_a_close_look_away_counts():
     # Two seconds inside A teach the filter to trust its calibration; a gaze then 15 px
     # (≈ 1°) beyond A's edge lies inside the initial 2° tolerance but outside the narrowed one.
@@ -233,6 +252,29 @@ def test_confident_time_narrows_the_tolerance_so_a_close_look_away_counts():
     assert off.trust == 0.0 and off.tolerance == 2.0
 
 
+def test_sample_tolerance_discounts_the_sample_angle_until_the_offset_is_trusted():
+    # A gaze 30 px (≈ 2°) beside A: its sample angle counts only beyond sample_tolerance_deg,
+    # for a filter that has not yet learnt its calibration; once trusted the full angle counts.
+    geom = box_geometry([A], [1], CAM)
+    beside = (A.x1 + 30.0, A.center[1])
+    i = CUE_NAMES.index("angle_now")
+    kx = geom.scale[0][0]
+    plain = GazeFilter(replace(DEFAULT_PARAMS, sample_tolerance_deg=0.0))
+    assert plain.cues(*beside, *beside, geom, (0.3,))[0][i] == pytest.approx(30.0 * kx)
+    params = replace(DEFAULT_PARAMS, sample_tolerance_deg=1.5, recalibrate_s=0.5, calibration_trust_s=1.0)
+    fresh = GazeFilter(params)
+    assert fresh.cues(*beside, *beside, geom, (0.3,))[0][i] == pytest.approx(30.0 * kx - 1.5)
+    near = (A.x1 + 10.0, A.center[1])  # < 1° beside: inside the dead zone
+    assert fresh.cues(*near, *near, geom, (0.3,))[0][i] == 0.0
+    trusting = GazeFilter(params)
+    for s in _steps(geom, [A.center] * 400):
+        trusting.step(s)
+    assert trusting.trust > 0.8
+    got = trusting.cues(*beside, *beside, geom, (0.3,))[0][i]
+    assert got == pytest.approx(30.0 * kx - 1.5 * (1.0 - trusting.trust))
+    assert got > 30.0 * kx - 0.3
+
+
 def test_box_geometry_degrees_per_pixel_match_the_camera():
     g = box_geometry([A], [1], CAM)
     kx, ky = g.scale[0]
@@ -253,6 +295,11 @@ def test_params_are_validated():
         DecisionParams(calibrated_tolerance_deg=-0.5)
     with pytest.raises(ValueError):
         DecisionParams(calibration_trust_s=0.0)
+    with pytest.raises(ValueError):
+        DecisionParams(sample_tolerance_deg=-1.0)
+    with pytest.raises(ValueError):
+        DecisionParams(recal_margin_max_deg=-1.0)
+    assert DecisionParams(recal_margin_max_deg=math.inf).recal_margin_max_deg == math.inf
     with pytest.raises(ValueError):
         DecisionParams(unseen_fade_s=0.0)
     with pytest.raises(ValueError):
@@ -350,8 +397,9 @@ def test_skipping_an_unweighted_emd_changes_no_decision():
                        confidence=0.2 if i % 17 == 0 else 1.0) for i in range(300)]
     gaze[40] = GazeSample(0.205, math.nan, math.nan)
     out = []
+    unweighted = replace(DEFAULT_EVIDENCE, weights=DEFAULT_EVIDENCE.weights[:-1] + (0.0,))
     for record in (None, []):
-        model = DecisionModel(CAM)
+        model = DecisionModel(CAM, evidence=unweighted)
         model.record = record
         assert model.uses_emd == (record is not None)
         ds = [model.update(_frame() if i == 0 else None, [A, B] if i == 0 else None, gaze[i:i + 3])

@@ -1,6 +1,6 @@
 """The real Neon clip, end to end, through what a user runs: the project's Pupil Capture stand-in
 (Pupil Remote + PUB: gaze.3d.01. at 200 Hz, frame.world JPEG, blinks) → PupilCapture → the live
-loop with the default detector (YOLOv4-tiny COCO), tracker, GazeEMD and gesture → the pick
+loop with the default detector (YOLOv4-tiny COCO), tracker, default classifier and gesture → the pick
 executor. The clip is streamed three times in a row; an eye closure of 0.55 s (confidence 0 plus
 blink onset/offset, as Capture reports one) is injected once while the wearer looks at the phone
 and once while the wearer looks at the trees above it.
