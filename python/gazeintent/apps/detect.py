@@ -74,27 +74,17 @@ def iter_frames(path: Path) -> Iterator[tuple[int, np.ndarray]]:
     yield 0, img
 
 
-def _frame_count(path: Path) -> int | None:
+def _frames_and_rate(path: Path) -> tuple[int | None, float | None]:
+    """An input's frame count (1 for an image) and frames per second (None for an image), each
+    None when the video does not say."""
     import cv2
 
     if path.suffix.lower() not in VIDEO_SUFFIXES:
-        return 1
+        return 1, None
     cap = cv2.VideoCapture(str(path))
-    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    n, fps = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), float(cap.get(cv2.CAP_PROP_FPS))
     cap.release()
-    return n if n > 0 else None
-
-
-def _frame_rate(path: Path) -> float | None:
-    """The video's frames per second (None for images and for videos that do not say)."""
-    import cv2
-
-    if path.suffix.lower() not in VIDEO_SUFFIXES:
-        return None
-    cap = cv2.VideoCapture(str(path))
-    fps = float(cap.get(cv2.CAP_PROP_FPS))
-    cap.release()
-    return fps if math.isfinite(fps) and fps > 0 else None
+    return (n if n > 0 else None), (fps if math.isfinite(fps) and fps > 0 else None)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -159,11 +149,11 @@ def main(args: argparse.Namespace) -> int:
     try:
         for path in args.inputs:
             tracker = ObjectTracker() if args.track else None
-            fps = _frame_rate(path)
+            total, fps = _frames_and_rate(path)
             found = 0
             try:
                 frames = iter_frames(path)
-                for i, frame in tqdm(frames, total=_frame_count(path), desc=path.name, unit="frame", disable=None, leave=False):
+                for i, frame in tqdm(frames, total=total, desc=path.name, unit="frame", disable=None, leave=False):
                     dets = det.detect(frame)
                     if tracker is not None:  # as the pipeline does: nested duplicates merged, then tracked
                         dets = tracker.update(merge_duplicates(dets), None if fps is None else i / fps)
