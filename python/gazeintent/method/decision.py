@@ -149,7 +149,8 @@ class DecisionParams:
         trackers: 1.5–2.5° common in the field, the evaluation injects up to 5°) before any
         confident look; it narrows to ``calibrated_tolerance_deg`` as the recalibration is
         trusted. Fitted on the grid {2, 3, 4}: 2° (4° before the sample angle had its own
-        tolerance; the shipped evidence now weighs this cue 0).
+        tolerance). The shipped evidence weighs ``angle_excess`` 0, so with it this tolerance
+        (and ``calibrated_tolerance_deg``) changes no decision.
     emd_cap:
         box diagonals. GazeEMD distances above it (and inf: empty window) count as this value;
         beyond ~2 diagonals the EMD only says "far", which the angles already say.
@@ -588,8 +589,7 @@ class GazeFilter:
         x0, y0, x1, y1 = geom.boxes[j]
         kx, ky = geom.scale[j]
         mx, my = p.recal_margin * (x1 - x0) / 2.0, p.recal_margin * (y1 - y0) / 2.0
-        cap = p.recal_margin_max_deg
-        mx, my = (mx if mx * kx < cap else cap / kx), (my if my * ky < cap else cap / ky)
+        mx, my = min(mx, p.recal_margin_max_deg / kx), min(my, p.recal_margin_max_deg / ky)
         tx = min(max(sx, x0 + mx), x1 - mx)
         ty = min(max(sy, y0 + my), y1 - my)
         # The residual is measured on the corrected gaze: add it to the offset, low-passed.
