@@ -91,6 +91,20 @@ def test_nested_box_size_jumps_and_misclassified_frames_keep_one_id_and_label() 
     assert len(ids) == 1 and labels == {"cell phone"}
 
 
+def test_a_large_box_of_another_class_around_a_lost_track_does_not_take_it_over() -> None:
+    """The Pupil Invisible clip's case: people on a monitor, a "tv" box around all of them. When
+    the detector misses a person, the person's track must stay person-sized, not match the tv box
+    (nested in it, another class) and grow towards the monitor's size."""
+    tr = ObjectTracker()
+    person = box(500, 500, 60, 150, "person", 0.8)
+    tv = box(550, 400, 800, 600, "tv", 0.35)
+    out = run(tr, [[person]] * 5 + [[tv]] * 10)
+    held = [d for d in out[-1] if d.label == "person"]
+    assert len(held) == 1
+    assert held[0].width < 70 and held[0].height < 160  # held where it was, not grown into the tv's box
+    assert held[0].unseen_s > 0.25  # and known to be unseen since the person's last box
+
+
 def test_low_score_boxes_never_open_tracks() -> None:
     tr = ObjectTracker()
     out = run(tr, [[box(100, 100, score=0.3)]] * 10)
@@ -175,3 +189,35 @@ def test_real_detector_boxes_on_the_neon_clip_give_one_phone_id(shared_data) -> 
                       "frames_with_an_object": frames_with_object, "frames": 3 * len(results)}))
     assert len(phone_ids) == 1 and labels == {"cell phone"}
     assert frames_with_object >= 3 * len(results) - 5  # held through every miss after the first hits
+
+
+def test_real_detector_tracks_on_the_pi_clip_stay_person_sized(shared_data) -> None:
+    """The default detector on the Pupil Invisible clip (every class, as the live loop keeps them,
+    overlay masked): it reports the monitor as "tv", a box around the five people on it. No track
+    named after a person may grow beyond twice the widest hand-drawn person box of its frame;
+    before cross-class matches went by IoU alone, lost people's tracks took the tv box and grew
+    to 150–470 px on people 45–100 px wide."""
+    from gazeintent.adapters.detection.models import ModelUnavailableError, load_default_detector
+    from gazeintent.apps import realdata
+    from gazeintent.apps.evaluation_real import name_box
+
+    try:
+        detector = load_default_detector()
+    except ModelUnavailableError as e:
+        pytest.skip(f"default detector not installed: {e}")
+    clip = realdata.load_clip(realdata.PI_CLIP, shared_data)
+    tr = ObjectTracker()
+    checked, tv_frames, worst = 0, 0, 0.0
+    for f in range(clip.n_frames):
+        dets = detector.detect(clip.masked_frame(f))
+        tv_frames += any(d.label == "tv" for d in dets)
+        widest = max(b.width for b in clip.boxes[f].values())
+        for o in tr.update(merge_duplicates(dets), float(clip.frame_timestamps[f])):
+            if o.label == "person" and name_box(o, clip.boxes[f]).startswith("person_"):
+                checked += 1
+                worst = max(worst, o.width / widest)
+    clip.close()
+    print(json.dumps({"frames_with_tv": tv_frames, "person_tracks_checked": checked, "worst_width_ratio": round(worst, 2)}))
+    assert tv_frames >= 10  # the case this test is about is really in the data (23 of 58 frames)
+    assert checked >= clip.n_frames
+    assert worst <= 2.0

@@ -12,11 +12,15 @@ calls the same box "train" or "person". A greedy IoU tracker gave that phone ten
 * **two-stage association**: boxes scoring ≥ ``high_score`` are matched first against every
   track, then the low-score boxes against the tracks still unmatched. A low-score box never opens
   a track (most false detections are low-score), but it keeps a track alive.
-* **matching robust to size jumps**: the similarity of a track and a box is the larger of their
-  IoU and ``nested_weight`` × intersection-over-the-smaller-box, so a box nested in the
-  track's box still matches. A box whose class differs from the track's voted label costs
-  ``class_penalty``: association is across classes, because a misclassified frame is the same
-  object. Pairs are chosen by optimal assignment (Hungarian, scipy), gated at ``min_similarity``.
+* **matching robust to size jumps**: the similarity of a track and a box of its class is the
+  larger of their IoU and ``nested_weight`` × intersection-over-the-smaller-box, so a box nested
+  in the track's box still matches. A box whose class differs from the track's voted label is
+  matched on IoU alone, minus ``class_penalty``: association is across classes, because a
+  misclassified frame is the same object — with about the same box. Nesting across classes is
+  not: on the Pupil Invisible clip YOLOv4-tiny's "tv" box around the monitor contains every
+  person on it, and with nesting counted across classes each lost person's track took that box
+  (0.6 × 1 − 0.3 reached the gate) and grew to several people's width (docs/evaluation.md).
+  Pairs are chosen by optimal assignment (Hungarian, scipy), gated at ``min_similarity``.
 * **a motion model**: each track keeps a constant-velocity α-β filter on its centre and a slower
   one on its size (time-aware: velocities are pixels per second), so the box is smoothed and
   predicted at the next frame's time.
@@ -88,8 +92,8 @@ class TrackerConfig:
     tracks (ByteTrack's track threshold; YOLOv3-tiny's phone scores 0.25–0.84 on the Neon clip,
     its false "train" boxes 0.25–0.48). ``min_similarity``: the gate on the similarity.
     ``nested_weight``: how much a nested box counts (intersection over the smaller box × this).
-    ``class_penalty``: subtracted from the similarity when the box's class is not the track's
-    label. ``max_lost``: how long a confirmed track survives without a matching box.
+    ``class_penalty``: subtracted from the similarity (IoU alone then) when the box's class is
+    not the track's label. ``max_lost``: how long a confirmed track survives without a matching box.
     ``min_misses``: detector results in a row that must miss a lost track before it is dropped,
     however long it has been lost. ``min_hits``: matched boxes before a track is reported. ``pos_gain``/``vel_gain``: the α and
     β of the centre filter (α = 0.6: a new box moves the centre most of the way, the rest is
@@ -172,15 +176,16 @@ def _state(d: Detection) -> np.ndarray:
     return np.array([(d.x0 + d.x1) / 2, (d.y0 + d.y1) / 2, max(d.width, 0.0), max(d.height, 0.0)])
 
 
-def _similarity(tracks: np.ndarray, boxes: np.ndarray, nested_weight: float) -> np.ndarray:
-    """max(IoU, nested_weight × intersection / smaller area) for (T, 4) × (D, 4) boxes (x0,y0,x1,y1)."""
+def _similarity(tracks: np.ndarray, boxes: np.ndarray, nested_weight: float, nested_ok: np.ndarray) -> np.ndarray:
+    """max(IoU, nested_weight × intersection / smaller area) for (T, 4) × (D, 4) boxes (x0,y0,x1,y1);
+    IoU alone for the pairs where the (T, D) mask ``nested_ok`` is False."""
     inter, at, ab = box_overlaps(tracks, boxes)
     union = at[:, None] + ab[None, :] - inter
     smaller = np.minimum(at[:, None], ab[None, :])
     with np.errstate(divide="ignore", invalid="ignore"):
         iou = np.where(union > 0, inter / union, 0.0)
         ios = np.where(smaller > 0, inter / smaller, 0.0)
-    return np.maximum(iou, nested_weight * ios)
+    return np.maximum(iou, np.where(nested_ok, nested_weight * ios, 0.0))
 
 
 class ObjectTracker:
@@ -263,10 +268,11 @@ class ObjectTracker:
             return [], list(range(len(tracks))), list(range(len(dets)))
         tb = np.array([t.box() for t in tracks], dtype=np.float64)
         db = np.array([[d.x0, d.y0, d.x1, d.y1] for d in dets], dtype=np.float64)
-        sim = _similarity(tb, db, self.config.nested_weight)
         track_labels = np.array([t.label for t in tracks], dtype=object)
         det_labels = np.array([d.label for d in dets], dtype=object)
-        sim = sim - self.config.class_penalty * (track_labels[:, None] != det_labels[None, :])
+        same = track_labels[:, None] == det_labels[None, :]
+        sim = _similarity(tb, db, self.config.nested_weight, same)
+        sim = sim - self.config.class_penalty * ~same
         rows, cols = linear_sum_assignment(-sim)
         pairs = [(int(r), int(c)) for r, c in zip(rows, cols) if sim[r, c] >= self.config.min_similarity]
         mt = {r for r, _ in pairs}
