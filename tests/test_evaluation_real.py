@@ -134,6 +134,12 @@ def test_quick_real_run_through_the_cli(shared_data: Path, tmp_path: Path, regis
                 assert 0.0 <= sc["accuracy"] <= 1.0 and sc["looks"] > 0 and 0 <= sc["looks_missed"] <= sc["looks"]
                 assert sc["flips_per_s"] >= 0 and 0 <= sc["time_to_correct_s"]
                 assert 0 <= sc["wrong_object"] <= 1 - sc["accuracy"] + 1e-12  # a subset of the errors
+        # every decision names an object in force, so none beats the oracle; the hand boxes hold
+        # every labelled object, so their oracle is perfect
+        ceiling = e["ceiling"]["hand"]
+        assert ceiling["accuracy"] == 1.0 and ceiling["kappa"] == pytest.approx(1.0)
+        for s in e["results"]["hand"].values():
+            assert all(sc["accuracy"] <= ceiling["accuracy"] + 1e-12 for sc in s["offsets"].values())
         inbox = e["results"]["hand"]["inbox"]
         assert inbox["no_offset"]["kappa"] > 0.9 and inbox["no_offset"]["accuracy"] > 0.95
         # 5° off (the quick run's last offset) the in-box rule loses samples
@@ -147,7 +153,7 @@ def test_quick_real_run_through_the_cli(shared_data: Path, tmp_path: Path, regis
         assert pi["unmasked"]["hand"][m] == pi["results"]["hand"][m]["no_offset"]
     assert "unmasked" not in real["clips"][realdata.NEON_CLIP]
     md = (tmp_path / "results.md").read_text()
-    assert "| hand | inbox |" in md and "burned-in gaze overlay" in md
+    assert "| hand | inbox |" in md and "burned-in gaze overlay" in md and "| hand | *oracle (ceiling)* |" in md
 
 
 def test_wrong_object_mapping_is_caught(shared_data: Path) -> None:

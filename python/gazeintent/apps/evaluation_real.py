@@ -241,13 +241,16 @@ def _make(method: str, clip: RealClip, samples: Sequence[GazeSample], seed: int)
 @dataclass
 class ClipRun:
     """What :func:`run_clip` produced: per condition the decided box per sample (None = no
-    target), the conditions that failed (with the error), and the detectors' work."""
+    target), the conditions that failed (with the error), the detectors' work, and per box
+    source and masking (``(boxes, masked)``) the names (:func:`name_box`) of the objects in force
+    at each sample — what any decision rule could choose from (:func:`ceiling_names`)."""
 
     decided: dict[Condition, list[Detection | None]]
     failed: dict[Condition, str] = field(default_factory=dict)
     detector_runs: int = 0
     detector_s: float = 0.0
     elapsed_s: float = 0.0
+    in_force: dict[tuple[str, bool], list[frozenset[str]]] = field(default_factory=dict)
 
 
 def run_clip(
@@ -295,6 +298,14 @@ def run_clip(
             raise ValueError(f"unknown box source {c.boxes!r}; choose from {BOX_SOURCES}")
     n = len(clip.samples)
     decided: dict[Condition, list[Detection | None]] = {c: [None] * n for c in pipes}
+    # The objects in force depend on the box source and the frames (masked or not), not on the
+    # method or the gaze offset: one pipeline of each kind records them.
+    witness: dict[Condition, tuple[str, bool]] = {}
+    for c in pipes:
+        key = (c.boxes, c.masked and overlay)
+        if key not in witness.values():
+            witness[c] = key
+    in_force: dict[tuple[str, bool], list[frozenset[str]]] = {k: [frozenset()] * n for k in witness.values()}
     by_frame: dict[int, list[int]] = {}
     for i, f in enumerate(clip.sample_frame):
         by_frame.setdefault(int(f), []).append(i)
@@ -316,12 +327,23 @@ def run_clip(
             pipe.feed(TrackedFrame(fr, hand) if c.boxes == "hand" else fr)
         for i in by_frame.get(f, ()):
             for c, pipe in pipes.items():
-                d = pipe.feed(shifted[c.offset][i]).decision
+                step = pipe.feed(shifted[c.offset][i])
+                d = step.decision
                 if d is not None and d.target is not None:
                     decided[c][i] = pipe.object(d.target)
+                if c in witness:
+                    in_force[witness[c]][i] = frozenset(name_box(o, clip.boxes[f]) for o in step.objects)
     clip.close()
     return ClipRun(decided, failed, sum(cd.runs for cd in cached.values()), sum(cd.seconds for cd in cached.values()),
-                   time.perf_counter() - t0)
+                   time.perf_counter() - t0, in_force)
+
+
+def ceiling_names(clip: RealClip, in_force: Sequence[frozenset[str]]) -> list[str]:
+    """The best any decision rule can do with these boxes (the *oracle*): the labelled object
+    whenever an object in force is named it, else nothing. A decision names an object in force,
+    so no method's accuracy exceeds this one's; for the detector's boxes it is the ceiling the
+    detector and tracker set."""
+    return [lab if lab is not None and lab in names else NOTHING for lab, names in zip(clip.labels, in_force)]
 
 
 def score(clip: RealClip, pred: Sequence[str]) -> dict[str, float | int]:
@@ -447,7 +469,9 @@ def evaluate(
     Returns ``{"clips": {clip: {...}}, "methods", "offsets", "elapsed_s", ...}``, or
     ``{"skipped": reason}`` when the real data is absent. Per clip: ``results[boxes][method]``
     is :func:`summarise` of the per-offset :func:`score` s; ``unmasked[boxes][method]`` the
-    no-offset scores on the frames with the burned-in overlay (clips that have one).
+    no-offset scores on the frames with the burned-in overlay (clips that have one);
+    ``ceiling[boxes]`` the :func:`score` of :func:`ceiling_names` (the oracle; an offset moves
+    the gaze, not the boxes, so it is the ceiling of every condition).
     """
     t0 = time.perf_counter()
     try:
@@ -520,6 +544,9 @@ def evaluate(
         }
         if plain:
             entry["unmasked"] = plain
+        # the boxes' ceiling (frames as every offset condition sees them): the same in every offset
+        entry["ceiling"] = {b: score(clip, ceiling_names(clip, run.in_force[(b, overlay)]))
+                            for b in box_sources if (b, overlay) in run.in_force}
         if out_dir is not None:
             rows = {}
             no_offset = next((o for o in offsets if o.radius == 0), None)
@@ -579,6 +606,13 @@ def results_markdown(real: Mapping[str, Any]) -> str:
                     f"{_f(w.get('wrong_object'))} / {_f(mn.get('wrong_object'))} | "
                     f"{_f(w.get('flips_per_s'), 1)} / {_f(mn.get('flips_per_s'), 1)} | "
                     f"{_f(w.get('time_to_correct_s'))} / {_f(mn.get('time_to_correct_s'))} |")
+            z = (e.get("ceiling") or {}).get(b)
+            if z is not None:
+                out.append(
+                    f"| {b} | *oracle (ceiling)* | {_f(z.get('accuracy'))} | {_f(z.get('kappa'))} | "
+                    f"{_f(z.get('wrong_object'))} | {_f(z.get('flips_per_s'), 1)} | "
+                    f"{_f(z.get('time_to_correct_s'))} ({z.get('looks_missed', '–')}/{z.get('looks', '–')}) | "
+                    "same | same | same | same | same |")
         if e.get("failed"):
             out += ["", "Not run: " + "; ".join(f"{k}: {v}" for k, v in sorted(e["failed"].items())[:6])
                     + (" …" if len(e["failed"]) > 6 else "")]
@@ -595,6 +629,7 @@ def results_markdown(real: Mapping[str, Any]) -> str:
                f"({', '.join(o for o in real.get('offsets', []) if o != '0')}: size° @ direction°, 0 = right, 90 = down). "
                f"wrong obj: share of the labelled samples decided as another object than the labelled one (a miss "
                f"does not count). t→correct: mean over looks at an object, a look never decided right counts with "
-               f"its whole duration. "
+               f"its whole duration. oracle: the labelled object whenever an object in force is named it, else "
+               f"nothing — the best any method can do with these boxes (the same under every offset). "
                f"Total {real.get('elapsed_s', math.nan):.0f} s.")
     return "\n".join(out)
