@@ -150,6 +150,11 @@ def test_run_command_ctrl_c_shuts_down_cleanly(tmp_path: Path) -> None:
     assert "session recorded to" in err
     assert not list(bag.glob(".split*"))  # closed properly: no unfinished split
     assert sum(isinstance(i, GazeSample) for i in replay_bag(bag, frames=False)) > 100
+    from gazeintent.adapters.recording import BagReader
+    from gazeintent.apps.simulate import camera
+
+    recorded, sim = BagReader(bag).camera(), camera()  # the world camera went into the bag (camera_info)
+    assert recorded is not None and (recorded.fx, recorded.cx, recorded.width) == (sim.fx, sim.cx, sim.width)
 
 
 def test_recording_source_kinds(shared_data: Path, tmp_path: Path) -> None:

@@ -240,9 +240,48 @@ def test_rerun_uses_the_method_the_bag_names(tmp_path: Path, capsys: pytest.Capt
     parser = argparse.ArgumentParser()
     add_arguments(parser)
     assert replay_main(parser.parse_args([str(bag), "--rerun"])) == 0
-    assert "re-run (model):" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "re-run (model; world camera: none recorded" in out
     assert replay_main(parser.parse_args([str(bag), "--rerun", "--method", "emd", "--measure", "kl"])) == 0
-    assert "re-run (kl):" in capsys.readouterr().out
+    assert "re-run (kl;" in capsys.readouterr().out
+
+
+def test_the_world_camera_round_trips_through_camera_info_and_the_rerun_uses_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A bag written with the world camera's intrinsics carries them as a standard
+    sensor_msgs/CameraInfo (once, at the first frame); the reader gives them back with the same
+    lens model — rays through every pixel agree — and ``replay --rerun`` measures with them."""
+    import argparse
+
+    from gazeintent.method.camera import CameraIntrinsics, NEON_SCENE_1600x1200
+
+    four = CameraIntrinsics(700.0, 690.0, 640.5, 361.0, 1280, 720, (-0.3, 0.1, 0.001, -0.002), name="four")
+    pinhole = CameraIntrinsics(500.0, 500.0, 32.0, 24.0, 64, 48, name="pinhole")
+    assert NEON_SCENE_1600x1200.dist is not None and len(NEON_SCENE_1600x1200.dist) == 8
+    items = [_with_method(it, "model") for it in _session()]
+    for i, cam in enumerate((NEON_SCENE_1600x1200, four, pinhole)):
+        bag = tmp_path / f"cam{i}"
+        with BagWriter(bag, flush_interval=0.05, camera=cam) as w:
+            for it in items:
+                w.write(it)
+        assert BagReader(bag).topics()[TOPICS["camera_info"][0]] == 1
+        assert list(replay_bag(bag, frames=False)) == [it for it in items if not isinstance(it, Frame)]
+        back = BagReader(bag).camera()
+        assert back is not None
+        assert (back.fx, back.fy, back.cx, back.cy, back.width, back.height) == \
+            (cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height)
+        xs, ys = np.meshgrid(np.linspace(0, cam.width, 9), np.linspace(0, cam.height, 7))
+        np.testing.assert_allclose(back.pixel_to_ray(xs.ravel(), ys.ravel()), cam.pixel_to_ray(xs.ravel(), ys.ravel()),
+                                   atol=1e-12)
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert replay_main(parser.parse_args([str(tmp_path / "cam2"), "--rerun"])) == 0
+    assert "re-run (model; world camera: camera_info of cam2):" in capsys.readouterr().out
+    plain = tmp_path / "plain"
+    with BagWriter(plain) as w:
+        for it in items:
+            w.write(it)
+    assert BagReader(plain).camera() is None and TOPICS["camera_info"][0] not in BagReader(plain).topics()
 
 
 def _with_method(item: object, method: str) -> object:

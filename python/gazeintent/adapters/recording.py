@@ -11,7 +11,10 @@ What a bag holds (topic: message type — content):
 * ``/gazeintent/world/annotations``: ``foxglove_msgs/msg/ImageAnnotations`` — gaze, trail, boxes,
   labels and the target, drawn by Foxglove over the frame with the same time stamp
 * ``/gazeintent/detections``: ``gazeintent_msgs/msg/DetectionArray`` — tracked boxes per frame
-* ``/gazeintent/decisions``: ``gazeintent_msgs/msg/Decision`` — GazeEMD's output per gaze sample
+* ``/gazeintent/world/camera_info``: ``sensor_msgs/msg/CameraInfo`` — the world camera's intrinsics
+  and lens distortion, once, at the first stored frame (when the writer was given them: a Neon, a
+  recording or the simulator; Pupil Capture publishes none)
+* ``/gazeintent/decisions``: ``gazeintent_msgs/msg/Decision`` — the classifier's output per gaze sample
 * ``/gazeintent/selections``: ``gazeintent_msgs/msg/Selection`` — confirmed choices
 * ``/gazeintent/source_events``: ``gazeintent_msgs/msg/SourceEvent`` — outages and tracker clock epochs
   (a restarted Pupil Capture: later timestamps are re-based)
@@ -58,6 +61,7 @@ with optional("session bags (rosbag2)") as _deps:
     import yaml
 
 from gazeintent.adapters.ros_messages import typestore
+from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.types import Decision, Detection, EyeEvent, EyeEventKind, Frame, GazeSample, Selection
 
 __all__ = ["Detections", "SourceEvent", "BagWriter", "BagReader", "H264Encoder", "H264Decoder", "overlay_to_annotations",
@@ -67,6 +71,7 @@ TOPICS: dict[str, tuple[str, str]] = {
     "gaze": ("/gazeintent/gaze", "gazeintent_msgs/msg/GazeSample"),
     "eye": ("/gazeintent/eye_events", "gazeintent_msgs/msg/EyeEvent"),
     "frame_index": ("/gazeintent/world/index", "gazeintent_msgs/msg/FrameIndex"),
+    "camera_info": ("/gazeintent/world/camera_info", "sensor_msgs/msg/CameraInfo"),
     "frame": ("/gazeintent/world/image/compressed", "sensor_msgs/msg/CompressedImage"),
     "video": ("/gazeintent/world/video", "foxglove_msgs/msg/CompressedVideo"),
     "annotations": ("/gazeintent/world/annotations", "foxglove_msgs/msg/ImageAnnotations"),
@@ -100,6 +105,40 @@ class SourceEvent:
 
 
 BagItem = GazeSample | EyeEvent | Frame | Detections | Decision | Selection | SourceEvent
+
+
+def camera_info_msg(store: Any, camera: CameraIntrinsics, t: float) -> Any:
+    """``camera`` as a ``sensor_msgs/msg/CameraInfo`` stamped ``t``: K and P from the focal
+    lengths and principal point, R the identity (a monocular camera), D OpenCV's coefficients
+    under ROS's names — ``plumb_bob`` (k1 k2 p1 p2 k3; four coefficients get k3 = 0, the same
+    model) or ``rational_polynomial`` (eight)."""
+    d = tuple(camera.dist or ())
+    if len(d) in (0, 4):
+        d = d + (0.0,) * (5 - len(d))
+    model = "rational_polynomial" if len(d) == 8 else "plumb_bob"
+    fx, fy, cx, cy = float(camera.fx), float(camera.fy), float(camera.cx), float(camera.cy)
+    t_ = store.types
+    return t_["sensor_msgs/msg/CameraInfo"](
+        header=t_["std_msgs/msg/Header"](stamp=_stamp(store, t), frame_id=WORLD_FRAME_ID),
+        height=int(camera.height), width=int(camera.width), distortion_model=model,
+        d=np.array(d, dtype=np.float64),
+        k=np.array([fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]),
+        r=np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+        p=np.array([fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]),
+        binning_x=0, binning_y=0,
+        roi=t_["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+
+
+def camera_from_info(msg: Any, name: str = "") -> CameraIntrinsics:
+    """The :class:`CameraIntrinsics` of a ``sensor_msgs/msg/CameraInfo`` (K and D; the models
+    :func:`camera_info_msg` writes). Raises ValueError for another distortion model."""
+    k = [float(v) for v in msg.k]
+    d = tuple(float(v) for v in msg.d)
+    if msg.distortion_model not in ("plumb_bob", "rational_polynomial", ""):
+        raise ValueError(f"camera_info: distortion model {msg.distortion_model!r} is not OpenCV's plumb_bob or "
+                         "rational_polynomial")
+    return CameraIntrinsics(fx=k[0], fy=k[4], cx=k[2], cy=k[5], width=int(msg.width), height=int(msg.height),
+                            dist=d or None, name=name)
 
 
 def _stamp(store: Any, t: float) -> Any:
@@ -224,7 +263,8 @@ class BagWriter:
 
     def __init__(self, path: str | Path, flush_interval: float = 5.0, frames: bool = True,
                  jpeg_quality: int | None = None, video: VideoFormat = "h264", frame_rate: float | None = None,
-                 quality: int | None = None, annotations: bool = True, trail_s: float = 0.5) -> None:
+                 quality: int | None = None, annotations: bool = True, trail_s: float = 0.5,
+                 camera: CameraIntrinsics | None = None) -> None:
         if not flush_interval > 0:
             raise ValueError(f"flush_interval must be > 0 s, got {flush_interval!r}")
         if video not in DEFAULT_QUALITY:
@@ -257,6 +297,8 @@ class BagWriter:
         self.frame_rate = frame_rate
         self.annotations = annotations
         self.trail_s = trail_s
+        self.camera = camera
+        self._camera_written = False
         self.skipped_frames = 0  # frames left out by frame_rate
         self._store = typestore()
         self._lock = threading.RLock()
@@ -379,6 +421,9 @@ class BagWriter:
                 header = s["std_msgs/msg/Header"](stamp=stamp, frame_id=WORLD_FRAME_ID)
                 msg = s[TOPICS["frame"][1]](header=header, format="jpeg", data=buf.ravel())
                 key = "frame"
+            if self.camera is not None and not self._camera_written:
+                self._put("camera_info", camera_info_msg(self._store, self.camera, frame.timestamp))
+                self._camera_written = True
             self._put("frame_index", s[TOPICS["frame_index"][1]](timestamp=float(frame.timestamp),
                                                                  index=int(frame.index)))
             self._put(key, msg)
@@ -533,6 +578,20 @@ class BagReader:
         with Reader(self.path) as r:
             return {c.topic: c.msgcount for c in r.connections}
 
+    def camera(self) -> CameraIntrinsics | None:
+        """The world camera's intrinsics the bag records (``/gazeintent/world/camera_info``; the
+        first message), or None when it records none (a Pupil Capture session, or a bag written
+        before the topic existed)."""
+        from rosbags.highlevel import AnyReader
+
+        with AnyReader([self.path], default_typestore=self._store) as r:
+            conns = [c for c in r.connections if c.topic == TOPICS["camera_info"][0]]
+            if not conns:  # (messages() of no connections would be every message)
+                return None
+            for conn, _, raw in r.messages(connections=conns):
+                return camera_from_info(r.deserialize(raw, conn.msgtype), name=f"camera_info of {self.path.name}")
+        return None
+
     def _frame(self, image: np.ndarray, stamp: float, pending_index: tuple[float, int] | None) -> Frame:
         if pending_index is not None and abs(pending_index[0] - stamp) < 1e-6:
             ts, index = pending_index
@@ -550,8 +609,8 @@ class BagReader:
         with AnyReader([self.path], default_typestore=self._store) as r:
             for conn, _, raw in r.messages():
                 key = _BY_TOPIC.get(conn.topic)
-                if key is None or key == "annotations":
-                    continue  # a topic someone else added to the bag, or derived data
+                if key is None or key in ("annotations", "camera_info"):
+                    continue  # a topic someone else added to the bag, derived data, or :meth:`camera`
                 if key in ("frame", "video") and not self.frames:
                     continue
                 m: Any = r.deserialize(raw, conn.msgtype)

@@ -840,16 +840,17 @@ def main(args: argparse.Namespace) -> int:
     try:
         detector = _detector(args, scene)
         pipeline = None
-        if detector is not None:
-            from gazeintent.apps import simulate
-            from gazeintent.method import camera as cams
+        from gazeintent.apps import simulate
+        from gazeintent.method import camera as cams
 
-            # The world camera for the methods working in degrees: the simulator's; a recording's
-            # own (Neon recordings carry their calibration); Neon's nominal module; for Pupil
-            # Capture, which publishes no intrinsics and may stream any frame size, None: the
-            # methods then take a nominal pinhole of the first frame's size (decision.nominal_camera).
-            cam = {"sim": simulate.camera(), "neon": cams.NEON_SCENE_1600x1200,
-                   "recording": getattr(source, "camera", None)}.get(kind)
+        # The world camera for the methods working in degrees (and for the bag's camera_info): the
+        # simulator's; a recording's own (Neon recordings carry their calibration); Neon's nominal
+        # module; for Pupil Capture, which publishes no intrinsics and may stream any frame size,
+        # None: the methods then take a nominal pinhole of the first frame's size
+        # (decision.nominal_camera).
+        cam = {"sim": simulate.camera(), "neon": cams.NEON_SCENE_1600x1200,
+               "recording": getattr(source, "camera", None)}.get(kind)
+        if detector is not None:
             _check_classifier(lambda: run_classifier(args.method, args.measure, cam))
             gesture_source = args.gesture or _default_gesture(source)
             padding = PUPIL_BLINK_EVENT_PADDING if gesture_source == "blinks" and kind in ("pupil", "sim") else 0.0
@@ -870,8 +871,9 @@ def main(args: argparse.Namespace) -> int:
         if args.record is not None:
             from gazeintent.adapters.recording import BagWriter
 
+            # The camera goes into the bag (camera_info), so `replay --rerun` measures in the same degrees.
             writer = BagWriter(args.record, flush_interval=args.bag_flush, frames=not args.no_frames_in_bag,
-                               **bag_writer_options(args))
+                               camera=cam, **bag_writer_options(args))
         if (args.video is not None or args.show) and pipeline is None:
             raise ValueError("--video/--show draw the frames the detector processed: they need a detector "
                              "(--detector default|PATH|scene, not none)")

@@ -34,9 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", default="recorded", choices=("recorded", "default", *METHODS),
                         help="classifier of --rerun: recorded (the default: the method named in the bag's decisions, "
                              "'model' for a default 'gazeintent run'), default (gazeintent.default_classifier) or any "
-                             "name of gazeintent.method.classifiers.METHODS. Without the world camera's intrinsics "
-                             "the methods working in degrees take a nominal pinhole of the frame size, as 'run' does "
-                             "for a Pupil Capture source")
+                             "name of gazeintent.method.classifiers.METHODS. The methods working in degrees use the "
+                             "world camera the bag records (camera_info: sessions from a Neon, a recording or the simulator); "
+                             "without it a nominal pinhole of the frame size, as 'run' does for a Pupil Capture source")
     parser.add_argument("--measure", default="emd", choices=("emd", "kl", "bhattacharyya"),
                         help="GazeEMD's distance with --method emd (default emd)")
     parser.add_argument("--gesture", default="confidence", choices=("confidence", "blinks", "aperture"),
@@ -185,13 +185,15 @@ def main(args: argparse.Namespace) -> int:
 
         method = rerun_method(items, getattr(args, "method", "recorded"))
         try:
-            res = rerun(iter(reader), run_classifier(method, args.measure),
+            camera = reader.camera()
+            res = rerun(iter(reader), run_classifier(method, args.measure, camera),
                         GestureConfirmer(GestureConfig(source=args.gesture, on_backwards="skip")))
         except (RuntimeError, ValueError) as e:
             console.print(f"[red]cannot re-run: {escape(str(e))}[/red]")
             return 1
         shown = args.measure if method == "emd" else method
-        console.print(f"re-run ({shown}): {len(res.decisions)} decisions, "
+        seen = camera.name if camera is not None else "none recorded: a nominal pinhole of the frame size"
+        console.print(f"re-run ({shown}; world camera: {escape(seen)}): {len(res.decisions)} decisions, "
                       f"agreement with the recorded ones {res.agreement:.1%}; "
                       f"selections recorded {[s.label for s in res.recorded_selections]}, "
                       f"re-run {[s.label for s in res.selections]}")
