@@ -72,7 +72,11 @@ class GestureConfig:
     aperture < this. ``event_padding``: subtracted from blink-event durations (see module doc).
     ``attention_window``: the decisions in [closure_start − attention_window − guard,
     closure_start − guard] choose the target; ``guard`` skips the last moment before the closure
-    (the lids are already moving, gaze estimates go astray). ``min_attention``: the winning
+    (the lids are already moving, gaze estimates go astray). 0.6 s is about two fixations; not
+    fitted. Measured (docs/evaluation.md): with 0.3 s the Interaction experiment's GazeEMD completes
+    76 of 108 selections instead of 78 (the decision model 81 either way), and on the Pupil
+    Invisible clip a closure less than half the window after a saccade still selects the object
+    looked at before it. ``min_attention``: the winning
     target's share of the window needed to select it. ``on_backwards``: timestamps going
     backwards within one input stream raise ValueError (``"raise"``) or the item is dropped
     (``"skip"``).
