@@ -42,10 +42,9 @@ OFFSETS = [(0.0, 0.0)] + [(r * math.cos(math.radians(a)), r * math.sin(math.radi
 
 
 def angle_deg(camera: CameraIntrinsics, p: tuple[float, float], q: tuple[float, float]) -> float:
-    """The visual angle between the rays through pixels ``p`` and ``q``."""
-    rays = camera.pixel_to_ray(np.array([p[0], q[0]]), np.array([p[1], q[1]]))
-    a, b = rays[0] / np.linalg.norm(rays[0]), rays[1] / np.linalg.norm(rays[1])
-    return math.degrees(math.acos(min(1.0, float(a @ b))))
+    """The visual angle between the rays through pixels ``p`` and ``q`` (one pair of
+    :meth:`CameraIntrinsics.angle_between`)."""
+    return float(camera.angle_between(np.array([p[0]]), np.array([p[1]]), np.array([q[0]]), np.array([q[1]]))[0])
 
 
 def angle_to_box(camera: CameraIntrinsics, x: float, y: float, d: Detection) -> float:
