@@ -56,7 +56,7 @@ import numpy as np
 
 from gazeintent.adapters.detection.models import MODELS
 from gazeintent.apps import realdata
-from gazeintent.apps.evaluation_real import CachedDetector, detector_classes, name_box
+from gazeintent.apps.evaluation_real import CachedDetector, ceiling_names, detector_classes, name_box
 from gazeintent.method.classifiers import make_classifier
 from gazeintent.method.decision import (
     DEFAULT_EVIDENCE,
@@ -213,12 +213,9 @@ def model_pred(run: Run, params: DecisionParams, ev: Evidence) -> list[str | Non
 
 
 def oracle_pred(run: Run) -> list[str | None]:
-    """The best any decision among the objects in force can do: the label when its object is
-    in force (else nothing) — the ceiling the boxes set."""
-    out: list[str | None] = []
-    for t, nm in zip(run.truth, run.names):
-        out.append(t if t is not None and t != "none" and t in nm.values() else None)
-    return out
+    """The best any decision among the objects in force can do — the ceiling the boxes set: the
+    evaluation's :func:`~gazeintent.apps.evaluation_real.ceiling_names` over the run's names."""
+    return list(ceiling_names(run.truth, [set(nm.values()) for nm in run.names]))
 
 
 def score(run: Run, pred: list[str | None]) -> dict[str, float]:

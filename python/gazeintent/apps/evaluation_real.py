@@ -54,7 +54,7 @@ import logging
 import math
 import shutil
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -338,12 +338,12 @@ def run_clip(
                    time.perf_counter() - t0, in_force)
 
 
-def ceiling_names(clip: RealClip, in_force: Sequence[frozenset[str]]) -> list[str]:
-    """The best any decision rule can do with these boxes (the *oracle*): the labelled object
-    whenever an object in force is named it, else nothing. A decision names an object in force,
-    so no method's accuracy exceeds this one's; for the detector's boxes it is the ceiling the
-    detector and tracker set."""
-    return [lab if lab is not None and lab in names else NOTHING for lab, names in zip(clip.labels, in_force)]
+def ceiling_names(labels: Sequence[str | None], in_force: Sequence[Collection[str]]) -> list[str]:
+    """The best any decision rule can do with these boxes (the *oracle*), per sample: the
+    labelled object (``labels``, e.g. :attr:`RealClip.labels`) whenever an object in force is
+    named it, else nothing. A decision names an object in force, so no method's accuracy exceeds
+    this one's; for the detector's boxes it is the ceiling the detector and tracker set."""
+    return [lab if lab is not None and lab in names else NOTHING for lab, names in zip(labels, in_force)]
 
 
 def score(clip: RealClip, pred: Sequence[str]) -> dict[str, float | int]:
@@ -545,7 +545,7 @@ def evaluate(
         if plain:
             entry["unmasked"] = plain
         # the boxes' ceiling (frames as every offset condition sees them): the same in every offset
-        entry["ceiling"] = {b: score(clip, ceiling_names(clip, run.in_force[(b, overlay)]))
+        entry["ceiling"] = {b: score(clip, ceiling_names(clip.labels, run.in_force[(b, overlay)]))
                             for b in box_sources if (b, overlay) in run.in_force}
         if out_dir is not None:
             rows = {}
