@@ -34,11 +34,9 @@ import numpy as np
 
 from gazeintent.apps import realdata
 from gazeintent.apps.data_paths import data_dir
+from gazeintent.apps.evaluation_real import offset_conditions
 from gazeintent.method.camera import CameraIntrinsics
 from gazeintent.method.types import Detection
-
-OFFSETS = [(0.0, 0.0)] + [(r * math.cos(math.radians(a)), r * math.sin(math.radians(a)))
-                          for r in (2.5, 5.0) for a in range(0, 360, 45)]
 
 
 def angle_deg(camera: CameraIntrinsics, p: tuple[float, float], q: tuple[float, float]) -> float:
@@ -68,7 +66,8 @@ def main() -> int:
         spacing = [f"{a}–{b} {angle_deg(cam, centres[a], centres[b]):.1f}°" for a, b in zip(order, order[1:])]
         print(f"{name}: {len(order)} hand-boxed objects in frame {mid}; neighbouring centres "
               f"{', '.join(spacing) if spacing else '(one object)'}")
-        for dx, dy in OFFSETS:
+        for off in offset_conditions():
+            dx, dy = off.dx, off.dy
             shifted = realdata.offset_gaze(clip.samples, dx, dy, cam)
             total = nearest_own = inside_other = 0
             generous: list[str | None] = []
@@ -86,7 +85,7 @@ def main() -> int:
                 if holding and angle_to_box(cam, s.x, s.y, frame_boxes[lab]) > 0.0:
                     generous[-1] = holding[0]
                 inside_other += bool(holding)
-            size, direction = math.hypot(dx, dy), math.degrees(math.atan2(dy, dx)) % 360
+            size, direction = off.radius, math.degrees(math.atan2(dy, dx)) % 360
             kappa = realdata.cohen_kappa(clip.labels, generous)
             print(f"  offset {size:3.1f}° @ {direction:3.0f}°: nearest box is the labelled one on "
                   f"{nearest_own:3d}/{total}, inside another object's box on {inside_other:3d}/{total}; "
